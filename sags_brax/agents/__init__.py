@@ -1,0 +1,1 @@
+"""Policies: discrete soft Q-learning (``soft_q``)."""

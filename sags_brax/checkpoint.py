@@ -1,0 +1,101 @@
+"""Checkpoints: the whole ``TrainState`` as flax msgpack bytes, written atomically.
+
+flax serialization rather than orbax: one small file per checkpoint, written to a
+temporary name, fsynced and renamed into place (``os.replace`` is atomic on POSIX), so a
+crash mid-write never leaves a checkpoint that loads wrong; no background threads.
+Each file carries a SHA-256 of its payload, checked on load.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import os
+import re
+
+from flax import serialization
+
+MAGIC = b"SAGSCKPT1\n"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, truncated, corrupt or does not fit the config."""
+
+
+def checkpoint_path(run_dir: str, iteration: int) -> str:
+    return os.path.join(run_dir, "checkpoints", f"ckpt_{iteration:08d}.msgpack")
+
+
+def list_checkpoints(run_dir: str) -> list[str]:
+    files = glob.glob(os.path.join(run_dir, "checkpoints", "ckpt_*.msgpack"))
+    return sorted(f for f in files if re.search(r"ckpt_\d{8}\.msgpack$", f))
+
+
+def latest_checkpoint(run_dir: str) -> str | None:
+    files = list_checkpoints(run_dir)
+    return files[-1] if files else None
+
+
+def atomic_write(path: str, data: bytes) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def save(run_dir: str, iteration: int, state, keep: int) -> str:
+    payload = serialization.to_bytes(state)
+    digest = hashlib.sha256(payload).hexdigest().encode()
+    path = checkpoint_path(run_dir, iteration)
+    atomic_write(path, MAGIC + digest + b"\n" + payload)
+    for old in list_checkpoints(run_dir)[:-keep]:
+        os.remove(old)
+    return path
+
+
+def read_payload(path: str) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as e:
+        raise CheckpointError(f"cannot read checkpoint {path!r}: {e.strerror}") from None
+    head = len(MAGIC) + 65
+    if not data.startswith(MAGIC) or len(data) < head:
+        raise CheckpointError(f"checkpoint {path!r} is not a sags_brax checkpoint or is "
+                              "truncated")
+    digest, payload = data[len(MAGIC):head - 1], data[head:]
+    if hashlib.sha256(payload).hexdigest().encode() != digest:
+        raise CheckpointError(f"checkpoint {path!r} is corrupt or truncated (checksum "
+                              "mismatch)")
+    return payload
+
+
+def restore(path: str, template):
+    """Restore a ``TrainState`` saved by ``save`` into the structure of ``template``."""
+    payload = read_payload(path)
+    try:
+        return serialization.from_bytes(template, payload)
+    except Exception as e:  # flax raises several types on a mismatched tree
+        raise CheckpointError(f"checkpoint {path!r} does not fit this config "
+                              f"({type(e).__name__}: {str(e)[:200]})") from None
+
+
+def restore_params(path: str, config):
+    """``(q_params, enc_params)`` from a checkpoint, for inference."""
+    import jax
+
+    from sags_brax.train import make_train
+
+    init, _ = make_train(config)
+    template = jax.eval_shape(init, jax.random.PRNGKey(0))
+    template = jax.tree.map(lambda s: jax.numpy.zeros(s.shape, s.dtype), template)
+    state = restore(path, template)
+    return state.q_params, state.enc_params

@@ -1,0 +1,1 @@
+"""Optional CLI subcommands: each module has ``add_parser(sub)`` and ``run(args)``."""

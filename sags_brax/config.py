@@ -1,0 +1,214 @@
+"""The training configuration: one frozen dataclass, validated when it is built.
+
+Every option the paper discusses is a field. ``Config.help`` documents each one; the CLI
+prints it under ``sags-brax train --help``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+CONFIG_VERSION = 1
+
+
+class ConfigError(ValueError):
+    """A config field has a bad value; the message names the field and what is allowed."""
+
+
+def _f(default, help: str, **kw):
+    return field(default=default, metadata={"help": help, **kw})
+
+
+@dataclass(frozen=True)
+class Config:
+    # --- problem ---
+    env: str = _f("amoeba", "environment name (see sags_brax.envs.ENV_NAMES)")
+    skills: int = _f(8, "number of skills n = latent dimensions", lo=1, hi=64)
+    seed: int = _f(0, "random seed", lo=0, hi=2**31 - 1)
+    random_start: bool = _f(False, "start episodes at random states instead of the origin")
+    # --- collection ---
+    iterations: int = _f(250, "training iterations (collect -> policy -> encoder)", lo=1,
+                         hi=10**7)
+    num_envs: int = _f(32, "parallel episodes per iteration", lo=1, hi=65536)
+    episode_length: int = _f(200, "steps per episode", lo=1, hi=100000)
+    # --- skills and reward (eq. 15) ---
+    attention: str = _f("exp", "attention sampling: exp = Exp(1), uniform = U(0, 1), "
+                        "then L1-normalised", choices=("exp", "uniform"))
+    latent_scale: float = _f(10.0, "static scale on the encoder output so that latent steps "
+                             "span about (-1, 1)", lo=1e-6, hi=1e6)
+    reward_scale: float = _f(100.0, "static scale on the SAGS reward (mean |r| about 1)",
+                             lo=1e-6, hi=1e6)
+    sigmoid_floor: float = _f(1e-3, "sigmoid clamped below at this value inside the log "
+                              "(0 disables)", lo=0.0, hi=0.5)
+    relabel: bool = _f(True, "recompute buffer rewards with the current encoder every "
+                       "iteration (False: keep the reward stored at collection)")
+    # --- encoder (J_L) ---
+    encoder_features: str = _f("xy", "what the encoder sees: xy = position, obs = whole "
+                               "observation", choices=("xy", "obs"))
+    lambda_l: float = _f(1.0, "weight of the L2 term on latent steps in J_L", lo=0.0, hi=1e6)
+    encoder_lr: float = _f(3e-5, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
+    encoder_batch_size: int = _f(256, "encoder minibatch (transitions)", lo=1, hi=10**6)
+    encoder_epochs: int = _f(1, "epochs of encoder updates over each new batch", lo=0, hi=1000)
+    # --- soft Q-learning ---
+    alpha: float = _f(0.25, "entropy temperature of soft Q-learning", lo=0.0, hi=100.0,
+                      open_lo=True)
+    discount: float = _f(0.75, "discount factor", lo=0.0, hi=1.0, open_hi=True)
+    lr: float = _f(1e-3, "Q-network learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
+    weight_decay: float = _f(0.01, "AdamW weight decay (both networks)", lo=0.0, hi=1.0)
+    batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
+    q_updates: int = _f(200, "Q updates per iteration", lo=0, hi=10**6)
+    buffer_size: int = _f(32000, "replay buffer capacity in transitions (whole episodes)",
+                          lo=1, hi=10**8)
+    target_period: int = _f(100, "Q updates between hard target-network refreshes", lo=1,
+                            hi=10**7)
+    # --- networks ---
+    hidden_layers: int = _f(4, "hidden layers of both MLPs", lo=1, hi=32)
+    hidden_size: int = _f(128, "units per hidden layer (ELU)", lo=1, hi=8192)
+    # --- bookkeeping ---
+    checkpoint_every: int = _f(50, "iterations between checkpoints", lo=1, hi=10**7)
+    keep_checkpoints: int = _f(3, "how many recent checkpoints to keep", lo=1, hi=1000)
+    version: int = _f(CONFIG_VERSION, "config format version (do not set)")
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            _check_field(f, getattr(self, f.name))
+        from sags_brax.envs import ENV_NAMES
+
+        if self.env not in ENV_NAMES:
+            raise ConfigError(f"env: unknown env {self.env!r}; allowed: {', '.join(ENV_NAMES)}")
+        if self.buffer_size < self.num_envs * self.episode_length:
+            raise ConfigError(
+                f"buffer_size: {self.buffer_size} is smaller than one iteration of data "
+                f"(num_envs * episode_length = {self.num_envs * self.episode_length})"
+            )
+        if self.encoder_batch_size > self.num_envs * self.episode_length:
+            raise ConfigError(
+                f"encoder_batch_size: {self.encoder_batch_size} is larger than one iteration "
+                f"of data ({self.num_envs * self.episode_length} transitions)"
+            )
+        if self.version != CONFIG_VERSION:
+            raise ConfigError(
+                f"version: config version {self.version} is not supported; this sags_brax "
+                f"reads version {CONFIG_VERSION}"
+            )
+
+    # --- derived sizes ---
+    @property
+    def buffer_episodes(self) -> int:
+        return self.buffer_size // self.episode_length
+
+    @property
+    def encoder_updates(self) -> int:
+        return self.encoder_epochs * (self.num_envs * self.episode_length
+                                      // self.encoder_batch_size)
+
+    # --- (de)serialisation ---
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> Config:
+        return from_dict({**self.to_dict(), **changes})
+
+    @staticmethod
+    def help() -> dict[str, str]:
+        return {f.name: f.metadata["help"] for f in dataclasses.fields(Config)}
+
+
+def _check_field(f: dataclasses.Field, value: Any) -> None:
+    name, meta = f.name, f.metadata
+    want = type(f.default)
+    if want is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: expected true or false, got {value!r}")
+        return
+    if want is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
+    elif want is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: expected a finite number, got {value!r}")
+    elif want is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
+        if "choices" in meta and value not in meta["choices"]:
+            raise ConfigError(
+                f"{name}: {value!r} is not allowed; allowed: {', '.join(meta['choices'])}"
+            )
+        return
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None:
+        return
+    too_low = value <= lo if meta.get("open_lo") else value < lo
+    too_high = value >= hi if meta.get("open_hi") else value > hi
+    if too_low or too_high:
+        left = "(" if meta.get("open_lo") else "["
+        right = ")" if meta.get("open_hi") else "]"
+        raise ConfigError(f"{name}: {value!r} is out of range; allowed: {left}{lo}, {hi}{right}")
+
+
+def from_dict(d: dict[str, Any]) -> Config:
+    """Build a Config from a dict, refusing unknown keys with a clear message."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"a config must be a JSON object, got {type(d).__name__}")
+    known = {f.name for f in dataclasses.fields(Config)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ConfigError(f"unknown config keys {unknown}; allowed: {', '.join(sorted(known))}")
+    return Config(**d)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"key=value"`` -> ``(key, typed value)`` using the field's type."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    fields = {f.name: f for f in dataclasses.fields(Config)}
+    if key not in fields:
+        raise ConfigError(f"unknown config key {key!r}; allowed: {', '.join(sorted(fields))}")
+    want = type(fields[key].default)
+    raw = raw.strip()
+    try:
+        if want is bool:
+            if raw.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return key, raw.lower() in ("true", "1", "yes")
+        if want is int:
+            return key, int(raw)
+        if want is float:
+            return key, float(raw)
+    except ValueError:
+        raise ConfigError(f"{key}: expected {want.__name__}, got {raw!r}") from None
+    return key, raw
+
+
+def load_json(path: str) -> dict[str, Any]:
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path!r} does not exist") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"config file {path!r} is not valid JSON: {e}") from None
+
+
+def author_config(**changes) -> Config:
+    """The original PyTorch code's settings (issue #2's facts): 8 skills, 32 episodes of
+    200 steps per iteration, 4 x 128 ELU MLPs, encoder lr 3e-6, batch 32, a 32,000
+    transition buffer relabelled every iteration, about 1,200 Q updates and one encoder
+    epoch (200 updates) per iteration. Its target network never refreshed (a precedence
+    bug); here it refreshes every ``target_period`` updates."""
+    base = dict(skills=8, num_envs=32, episode_length=200, hidden_layers=4, hidden_size=128,
+                discount=0.75, alpha=0.25, lr=3e-4, encoder_lr=3e-6, weight_decay=0.01,
+                batch_size=32, q_updates=1200, buffer_size=32000, relabel=True,
+                encoder_batch_size=32, encoder_epochs=1, reward_scale=100.0,
+                latent_scale=10.0, sigmoid_floor=1e-3, lambda_l=1.0, attention="exp",
+                iterations=100, target_period=1200)
+    base.update(changes)
+    return Config(**base)

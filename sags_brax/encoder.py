@@ -1,0 +1,33 @@
+"""The state encoder L and its loss J_L (Sec. III-E)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sags_brax.networks import MLP, features
+from sags_brax.skills import clamped_log_sigmoid
+
+
+def make_encoder(n: int, hidden_layers: int, hidden_size: int) -> MLP:
+    return MLP(hidden=(hidden_size,) * hidden_layers, out=n)
+
+
+def encode(net: MLP, params, obs: jax.Array, kind: str, scale: float) -> jax.Array:
+    """``L(s) = scale * MLP(features(s))``: the static latent scale (Sec. III-E)."""
+    return scale * net.apply(params, features(obs, kind))
+
+
+def encoder_loss(l_t1, l_t, a, c, lambda_l: float, floor: float = 0.0):
+    """J_L on a batch of transitions, with ``dl = L(s_{t+1}) - L(s_t)``:
+
+    ``J_L = -mean[ A . log sigmoid(C * dl) - lambda_L * ||dl||_2 ]``.
+
+    Gradient flows only through ``L(s_{t+1})``: ``L(s_t)`` is wrapped in ``stop_gradient``
+    here, so a caller may pass the live encoder output for both (the paper found this
+    crucial). The paper prints ``L(s_{t+1}) - L(s_1)`` inside the sigmoid: a typo.
+    """
+    dl = l_t1 - jax.lax.stop_gradient(l_t)
+    score = jnp.sum(a * clamped_log_sigmoid(c * dl, floor), axis=-1)
+    l2 = jnp.sqrt(jnp.sum(dl * dl, axis=-1) + 1e-12)
+    return -jnp.mean(score - lambda_l * l2)
