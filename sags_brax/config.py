@@ -50,6 +50,8 @@ class Config:
     encoder_features: str = _f("xy", "what the encoder sees: xy = position, obs = whole "
                                "observation", choices=("xy", "obs"))
     lambda_l: float = _f(1.0, "weight of the L2 term on latent steps in J_L", lo=0.0, hi=1e6)
+    l2_penalty: str = _f("norm", "J_L's L2 term on latent steps: norm = ||dl||_2 (the paper), "
+                         "squared = ||dl||_2^2", choices=("norm", "squared"))
     encoder_lr: float = _f(3e-5, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
     encoder_batch_size: int = _f(256, "encoder minibatch (transitions)", lo=1, hi=10**6)
     encoder_epochs: int = _f(1, "epochs of encoder updates over each new batch", lo=0, hi=1000)

@@ -18,16 +18,24 @@ def encode(net: MLP, params, obs: jax.Array, kind: str, scale: float) -> jax.Arr
     return scale * net.apply(params, features(obs, kind))
 
 
-def encoder_loss(l_t1, l_t, a, c, lambda_l: float, floor: float = 0.0):
+def encoder_loss(l_t1, l_t, a, c, lambda_l: float, floor: float = 0.0, l2: str = "norm"):
     """J_L on a batch of transitions, with ``dl = L(s_{t+1}) - L(s_t)``:
 
     ``J_L = -mean[ A . log sigmoid(C * dl) - lambda_L * ||dl||_2 ]``.
 
     Gradient flows only through ``L(s_{t+1})``: ``L(s_t)`` is wrapped in ``stop_gradient``
     here, so a caller may pass the live encoder output for both (the paper found this
-    crucial). The paper prints ``L(s_{t+1}) - L(s_1)`` inside the sigmoid: a typo.
+    crucial). ``l2="squared"`` uses ``lambda_L * ||dl||_2^2`` instead: its pull vanishes for
+    small steps and grows for large ones, so the latent scale has a stable equilibrium
+    (see the README's comparison). The paper prints ``L(s_{t+1}) - L(s_1)`` inside the sigmoid: a typo.
     """
     dl = l_t1 - jax.lax.stop_gradient(l_t)
     score = jnp.sum(a * clamped_log_sigmoid(c * dl, floor), axis=-1)
-    l2 = jnp.sqrt(jnp.sum(dl * dl, axis=-1) + 1e-12)
-    return -jnp.mean(score - lambda_l * l2)
+    sq = jnp.sum(dl * dl, axis=-1)
+    if l2 == "norm":
+        pen = jnp.sqrt(sq + 1e-12)
+    elif l2 == "squared":
+        pen = sq
+    else:
+        raise ValueError(f"l2 must be 'norm' or 'squared', got {l2!r}")
+    return -jnp.mean(score - lambda_l * pen)

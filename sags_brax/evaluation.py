@@ -19,7 +19,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sags_brax.planning import follow_waypoints, skill_rollout
 from sags_brax.skills import log_q, sample_skills
 
 
@@ -49,48 +48,40 @@ def coverage_fraction(xy: np.ndarray, grid: int = 20) -> float:
 
 
 def evaluate(agent, seed: int = 0, protocol: EvalProtocol = EvalProtocol()) -> dict:
-    """Run every metric of the protocol on ``agent``; returns a JSON-ready dict."""
+    """Run every metric of the protocol on ``agent``; returns a JSON-ready dict.
+
+    Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
+    second seed's agent is evaluated without compiling again."""
+    from sags_brax import batched
+
     p = protocol
     cfg = agent.config
     n = cfg.skills
     key = jax.random.PRNGKey(seed)
     k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
-    goals = jax.random.uniform(k_goal, (p.goals, 2), minval=-p.goal_range, maxval=p.goal_range)
+    goals = jax.random.uniform(k_goal, (p.goals, 1, 2), minval=-p.goal_range,
+                               maxval=p.goal_range)
     tours = jax.random.uniform(k_tour, (p.tours, p.tour_waypoints, 2), minval=-p.goal_range,
                                maxval=p.goal_range)
-    start = jnp.zeros(3)
-
-    @jax.jit
-    def run(qp, ep):
-        pol = agent.policy(qp, ep)
-        plan = jax.vmap(lambda g, k: follow_waypoints(pol, g[None], p.goal_steps, p.radius, k,
-                                                      p.plan_alpha, p.rule, start))
-        g_obs, g_reached = plan(goals, jax.random.split(k_plan, p.goals))
-        a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
-        roll = jax.vmap(lambda w, k, steps=p.coverage_steps: skill_rollout(
-            pol, w, steps, k, p.coverage_alpha, start))
-        cov_obs = roll(a * c, jax.random.split(k_cov, p.coverage_skills))
-        a2, c2 = sample_skills(k_lq_z, p.log_q_episodes, n, cfg.attention)
-        lq_obs = jax.vmap(lambda w, k: skill_rollout(pol, w, cfg.episode_length, k, cfg.alpha,
-                                                     start))(a2 * c2, jax.random.split(
-                                                         k_lq, p.log_q_episodes))
-        dl = pol.latent_fn(lq_obs[:, -1]) - pol.latent_fn(lq_obs[:, 0])
-        tour = jax.vmap(lambda w, k: follow_waypoints(pol, w, p.tour_steps, p.radius, k,
-                                                      p.plan_alpha, p.rule, start))
-        _, t_reached = tour(tours, jax.random.split(k_tour_run, p.tours))
-        return g_obs, g_reached[:, 0], cov_obs, log_q(a2, c2, dl), t_reached
-
-    g_obs, g_reached, cov_obs, lq, t_reached = jax.device_get(run(agent.q_params,
-                                                                  agent.enc_params))
-    final = np.linalg.norm(g_obs[:, -1, :2] - np.asarray(goals), axis=-1)
-    hit = g_reached >= 0
+    g_obs, g_reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
+                                     p.rule, k_plan)
+    a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
+    cov_obs = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov)
+    a2, c2 = sample_skills(k_lq_z, p.log_q_episodes, n, cfg.attention)
+    lq_obs = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
+    lat = np.asarray(agent.encode(lq_obs[:, jnp.array([0, -1])]))
+    lq = np.asarray(log_q(a2, c2, lat[:, 1] - lat[:, 0]))
+    _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius, p.rule,
+                                 k_tour_run)
+    final = np.linalg.norm(g_obs[:, -1, :2] - np.asarray(goals)[:, 0], axis=-1)
+    hit = g_reached[:, 0] >= 0
     return {
         "log_q": float(np.mean(lq)),
         "coverage": coverage_fraction(cov_obs[..., :2], p.grid),
         "goal_hit": float(np.mean(hit)),
         "goal_end": float(np.mean(final < p.radius)),
         "goal_dist": float(np.mean(final)),
-        "goal_steps": float(np.mean(np.where(hit, g_reached, p.goal_steps))),
+        "goal_steps": float(np.mean(np.where(hit, g_reached[:, 0], p.goal_steps))),
         "waypoint_done": float(np.mean(np.all(t_reached >= 0, axis=-1))),
         "seed": int(seed),
         "protocol": asdict(p),

@@ -1,0 +1,408 @@
+"""The paper's figures (Figs. 1-8) and training curves, drawn with matplotlib.
+
+Every figure function takes an ``Agent`` (or a run's metrics), its options and an output
+path, writes one file per format in ``formats`` (PNG and PDF by default; the path's own
+extension, if any, is replaced) and returns the paths written, PNG first. Figures are
+built on ``matplotlib.figure.Figure`` directly (Agg for PNG): no pyplot, no global state,
+safe on a headless machine. Many rollouts are one jitted, vmapped call
+(``sags_brax.batched``).
+
+==========================  ===============================================  =========
+function                    what (paper)                                     acting
+==========================  ===============================================  =========
+``latent_field``            L_i over (x, y) + gradient arrows (Figs. 1, 8)   -
+``skill_paths``             paths for chosen skills, legend A * C (Fig. 2)   alpha 0.01
+``interpolation_paths``     attention from skill i to j (Figs. 3, 5)         greedy
+``random_skill_paths``      64 random skills (Fig. 4)                        alpha 0.01
+``planning_paths``          closed-loop planning to targets (Fig. 6)         alpha 0.01
+``waypoint_path``           planning along waypoints (Fig. 7)                alpha 0.01
+``training_curves``         log q, reward, entropy, losses vs env steps      -
+==========================  ===============================================  =========
+
+``paper_figures(agent, out_dir)`` draws all of them for one agent, named after the
+paper's figures (``figure_name``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import jax
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+
+from sags_brax import batched
+from sags_brax.skills import sample_skills
+
+FORMATS = ("png", "pdf")
+DPI = 100
+ARENA = 1.0
+
+# Fig. 6 targets: 8 points on a circle of radius 0.6; Fig. 7: a 5-waypoint tour.
+DEFAULT_TARGETS = tuple((round(0.6 * math.cos(a), 3), round(0.6 * math.sin(a), 3))
+                        for a in np.arange(8) * math.pi / 4)
+DEFAULT_WAYPOINTS = ((0.5, 0.5), (-0.5, 0.6), (-0.6, -0.3), (0.2, -0.6), (0.7, 0.0))
+
+# Figure sizes in inches (the latent field's is per panel, 4 panels a row).
+SIZES = {"latent_field": (3.4, 3.0), "skill_paths": (7.5, 5.6), "interpolation": (7.5, 5.6),
+         "random_skills": (6.0, 5.6), "planning": (7.2, 5.6), "waypoints": (6.6, 5.6),
+         "training_curves": (13.0, 5.8)}
+
+CURVES = (("log_q", "log q(z | Δl)"), ("reward", "reward (mean)"),
+          ("reward_abs", "|reward| (mean)"), ("entropy", "policy entropy (nats)"),
+          ("q_loss", "Q loss"), ("q_mean", "mean Q"), ("encoder_loss", "encoder loss J_L"),
+          ("latent_step", "mean |Δl| per step"))
+
+
+# ------------------------------------------------------------------------ helpers
+def save(fig: Figure, path: str, formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Write ``fig`` as ``<path without extension>.<fmt>`` for each format."""
+    root, ext = os.path.splitext(path)
+    if ext.lower() not in (".png", ".pdf", ".svg", ".jpg"):
+        root = path
+    d = os.path.dirname(root)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    out = []
+    for fmt in formats:
+        p = f"{root}.{fmt}"
+        fig.savefig(p, dpi=dpi, format=fmt)
+        out.append(p)
+    return out
+
+
+def _figure(w: float, h: float) -> Figure:
+    return Figure(figsize=(w, h), layout="constrained")
+
+
+def _arena(ax, title: str | None = None) -> None:
+    ax.add_patch(Rectangle((-ARENA, -ARENA), 2 * ARENA, 2 * ARENA, fill=False, lw=1.0,
+                           ec="0.3"))
+    lim = ARENA * 1.06
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.grid(alpha=0.25, lw=0.5)
+    if title:
+        ax.set_title(title, fontsize=10)
+
+
+def skill_label(w) -> str:
+    """Legend text for a skill ``w = A * C``: the whole vector for n <= 4, else its
+    non-zero entries."""
+    w = np.asarray(w, np.float64)
+    if w.shape[0] <= 4:
+        return "(" + ", ".join(f"{v + 0.0:+.2f}" for v in w) + ")"
+    nz = [f"w{i}={v + 0.0:+.2f}" for i, v in enumerate(w) if abs(v) > 1e-6]
+    return ", ".join(nz) if nz else "0"
+
+
+def _paths(ax, obs, colors, labels=None, lw=1.2, alpha=0.9, marker_end=True):
+    for k, o in enumerate(obs):
+        xy = o[:, :2]
+        ax.plot(xy[:, 0], xy[:, 1], color=colors[k], lw=lw, alpha=alpha,
+                label=None if labels is None else labels[k])
+        if marker_end:
+            ax.plot(xy[-1, 0], xy[-1, 1], "o", color=colors[k], ms=3.5)
+    ax.plot(obs[0, 0, 0], obs[0, 0, 1], "k*", ms=9, label=None, zorder=5)
+
+
+def _colors(cmap_name: str, k: int, lo: float = 0.0, hi: float = 1.0):
+    from matplotlib import colormaps
+
+    cmap = colormaps[cmap_name]
+    if k == 1:
+        return [cmap(0.5 * (lo + hi))]
+    return [cmap(lo + (hi - lo) * i / (k - 1)) for i in range(k)]
+
+
+def _legend(ax, title: str = "A ⊙ C") -> None:
+    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=7, title=title,
+              title_fontsize=8, frameon=False)
+
+
+def _steps(agent, steps):
+    return agent.config.episode_length if steps is None else int(steps)
+
+
+# ------------------------------------------------------------------ latent fields
+def latent_field(agent, path: str, grid: int = 41, arrows: int = 13, formats=FORMATS,
+                 dpi: int = DPI) -> list[str]:
+    """Figs. 1 and 8: each latent dimension ``L_i`` over the (x, y) plane (heading 0) as a
+    heat map, with its gradient ``dL_i / d(x, y)`` as arrows; one panel per skill. Each
+    panel's title gives the coherence of the gradient field (1 = one direction
+    everywhere)."""
+    from sags_brax.composition import mean_directions
+
+    xy, lat, grads = batched.latent_field(agent, grid)
+    n = lat.shape[-1]
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    pw, ph = SIZES["latent_field"]
+    fig = _figure(pw * cols, ph * rows)
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    stride = max(1, (grid - 1) // max(arrows - 1, 1))
+    sel = slice(0, grid, stride)
+    _, coh = mean_directions(grads)
+    for i, ax in enumerate(axes):
+        if i >= n:
+            ax.set_axis_off()
+            continue
+        im = ax.imshow(lat[..., i], origin="lower", extent=(-1, 1, -1, 1), cmap="viridis",
+                       interpolation="bilinear")
+        g = grads[sel, sel, i]
+        ax.quiver(xy[sel, sel, 0], xy[sel, sel, 1], g[..., 0], g[..., 1], color="white",
+                  angles="xy", pivot="mid", width=0.006, alpha=0.9)
+        ax.set_title(f"L{i}  (gradient coherence {coh[i]:.2f})", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x", fontsize=8)
+        ax.set_ylabel("y", fontsize=8)
+        ax.tick_params(labelsize=7)
+        fig.colorbar(im, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
+    fig.suptitle(f"Latent space projected onto the (x, y) plane, n = {n}", fontsize=11)
+    return save(fig, path, formats, dpi)
+
+
+# ------------------------------------------------------------------------- paths
+def default_skills(n: int) -> np.ndarray:
+    """Fig. 2's skills: ``+e_i`` and ``-e_i`` for every skill, and for n = 2 the four
+    diagonals ``(+-0.5, +-0.5)``."""
+    eye = np.eye(n, dtype=np.float32)
+    ws = [s * eye[i] for i in range(n) for s in (1.0, -1.0)]
+    if n == 2:
+        ws += [np.array([a, b], np.float32) * 0.5 for a in (1, -1) for b in (1, -1)]
+    return np.stack(ws)
+
+
+def skill_paths(agent, path: str, skills=None, steps: int | None = None, alpha: float = 0.01,
+                seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Fig. 2: paths from the origin for chosen skills ``w = A * C`` (``[k, n]``, default
+    ``default_skills``); the legend is ``A * C``."""
+    w = default_skills(agent.skills) if skills is None else np.asarray(skills, np.float32)
+    obs = batched.rollouts(agent, w, _steps(agent, steps), alpha, jax.random.PRNGKey(seed))
+    fig = _figure(*SIZES["skill_paths"])
+    ax = fig.subplots()
+    cmap = "tab10" if len(w) <= 10 else "tab20"
+    colors = _colors(cmap, len(w), 0.0, 1.0) if len(w) > 1 else ["C0"]
+    _paths(ax, obs, colors, [skill_label(v) for v in w])
+    _arena(ax, f"Paths for chosen skills, n = {agent.skills} (alpha = {alpha:g})")
+    _legend(ax)
+    return save(fig, path, formats, dpi)
+
+
+def interpolation_paths(agent, path: str, i: int = 0, j: int = 1, ci: float = 1.0,
+                        cj: float = 1.0, points: int = 11, steps: int | None = None,
+                        alpha: float = 0.0, seed: int = 0, formats=FORMATS,
+                        dpi: int = DPI) -> list[str]:
+    """Figs. 3 and 5: attention interpolated from skill i to skill j,
+    ``w(t) = (1 - t) C_i e_i + t C_j e_j`` for ``points`` values of t, acting greedily
+    (``alpha = 0``) as the paper did."""
+    from sags_brax.composition import interpolation_weights
+
+    _, w = interpolation_weights(agent.skills, i, j, ci, cj, points)
+    obs = batched.rollouts(agent, w, _steps(agent, steps), alpha, jax.random.PRNGKey(seed))
+    fig = _figure(*SIZES["interpolation"])
+    ax = fig.subplots()
+    _paths(ax, obs, _colors("coolwarm", points), [skill_label(v) for v in w])
+    how = "greedy" if alpha == 0 else f"alpha = {alpha:g}"
+    _arena(ax, f"Interpolating attention from skill {i} to skill {j}, n = {agent.skills} "
+               f"({how})")
+    _legend(ax)
+    return save(fig, path, formats, dpi)
+
+
+def random_skill_paths(agent, path: str, count: int = 64, steps: int | None = None,
+                       alpha: float = 0.01, seed: int = 0, attention: str = "exp",
+                       formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Fig. 4: paths of ``count`` random skills (C uniform +-1, A ~ Exp(1) normalised),
+    with the fraction of the 20 x 20 cells they visit."""
+    from sags_brax.evaluation import coverage_fraction
+
+    k_z, k_run = jax.random.split(jax.random.PRNGKey(seed))
+    a, c = sample_skills(k_z, count, agent.skills, attention)
+    obs = batched.rollouts(agent, np.asarray(a * c), _steps(agent, steps), alpha, k_run)
+    fig = _figure(*SIZES["random_skills"])
+    ax = fig.subplots()
+    _paths(ax, obs, _colors("hsv", count, 0.0, 0.95), lw=0.9, alpha=0.75, marker_end=False)
+    cov = coverage_fraction(obs[..., :2])
+    _arena(ax, f"{count} random skills, n = {agent.skills} (alpha = {alpha:g}); "
+               f"coverage {cov:.2f}")
+    return save(fig, path, formats, dpi)
+
+
+def planning_paths(agent, path: str, targets=DEFAULT_TARGETS, max_steps: int = 400,
+                   alpha: float = 0.01, radius: float = 0.05, rule: str = "direction",
+                   seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Fig. 6: closed-loop planning (Algorithm 2) from the origin to each target (circles
+    of the arrival radius), a fresh start for each, ``max_steps`` steps at ``alpha``."""
+    tg = np.asarray(targets, np.float32).reshape(-1, 2)
+    obs, reached = batched.plans(agent, tg[:, None], max_steps, alpha, radius, rule,
+                                 jax.random.PRNGKey(seed))
+    fig = _figure(*SIZES["planning"])
+    ax = fig.subplots()
+    colors = _colors("tab10", len(tg)) if len(tg) <= 10 else _colors("hsv", len(tg), 0, .95)
+    final = np.linalg.norm(obs[:, -1, :2] - tg, axis=-1)
+    labels = [f"({x:+.2f}, {y:+.2f}): " + (f"hit at {r}" if r >= 0 else "miss") +
+              (", stays" if d < radius else "") for (x, y), r, d in
+              zip(tg, reached[:, 0], final, strict=True)]
+    _paths(ax, obs, colors, labels)
+    for k, (x, y) in enumerate(tg):
+        ax.add_patch(Circle((x, y), radius, fill=False, ec=colors[k], lw=1.5))
+    hit = int(np.sum(reached[:, 0] >= 0))
+    _arena(ax, f"Planning to targets, n = {agent.skills} (alpha = {alpha:g}): "
+               f"{hit}/{len(tg)} reached, {int(np.sum(final < radius))} there at the end")
+    _legend(ax, "target")
+    return save(fig, path, formats, dpi)
+
+
+def waypoint_path(agent, path: str, waypoints=DEFAULT_WAYPOINTS, max_steps: int = 1000,
+                  alpha: float = 0.01, radius: float = 0.05, rule: str = "direction",
+                  seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Fig. 7: closed-loop planning along ``waypoints`` (numbered circles); the path is
+    coloured by time."""
+    wp = np.asarray(waypoints, np.float32).reshape(-1, 2)
+    obs, reached = batched.plans(agent, wp[None], max_steps, alpha, radius, rule,
+                                 jax.random.PRNGKey(seed))
+    xy, reached = obs[0, :, :2], reached[0]
+    fig = _figure(*SIZES["waypoints"])
+    ax = fig.subplots()
+    seg = np.stack([xy[:-1], xy[1:]], axis=1)
+    lc = LineCollection(seg, cmap="viridis", lw=1.6)
+    lc.set_array(np.arange(len(seg)))
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, shrink=0.8, label="step")
+    ax.plot(0, 0, "k*", ms=9)
+    for k, (x, y) in enumerate(wp):
+        ok = reached[k] >= 0
+        ax.add_patch(Circle((x, y), radius, fill=False, ec="tab:red" if not ok else "k", lw=1.5))
+        ax.annotate(f"{k + 1}" + (f" @{reached[k]}" if ok else " (missed)"), (x, y),
+                    xytext=(6, 6), textcoords="offset points", fontsize=8)
+    done = int(np.sum(reached >= 0))
+    _arena(ax, f"Following {len(wp)} waypoints, n = {agent.skills} (alpha = {alpha:g}): "
+               f"{done}/{len(wp)} reached")
+    return save(fig, path, formats, dpi)
+
+
+# ----------------------------------------------------------------- training curves
+def read_metrics(run_dir: str) -> list[dict]:
+    """The per-iteration records of a run's ``metrics.jsonl``."""
+    path = os.path.join(run_dir, "metrics.jsonl")
+    out = []
+    with open(path) as fh:
+        for line in fh:
+            line = line.strip()
+            if line:
+                try:
+                    out.append(json.loads(line))
+                except json.JSONDecodeError:
+                    break  # a line cut by a crash
+    return out
+
+
+def _as_runs(runs, labels):
+    if isinstance(runs, str):
+        runs = [runs]
+    elif isinstance(runs, list) and runs and isinstance(runs[0], dict):
+        runs = [runs]
+    logs, names = [], []
+    for k, r in enumerate(runs):
+        logs.append(read_metrics(r) if isinstance(r, str) else list(r))
+        names.append(labels[k] if labels else (os.path.basename(os.path.normpath(r))
+                                               if isinstance(r, str) else f"run {k}"))
+    return logs, names
+
+
+def training_curves(runs, path: str, labels=None, title: str | None = None,
+                    formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Training curves against env steps: log q, reward, |reward|, policy entropy, Q loss,
+    mean Q, encoder loss, latent step. ``runs``: a run directory, one run's list of
+    metric records (``agent.metrics``), or a list of either (one line each, ``labels``)."""
+    logs, names = _as_runs(runs, labels)
+    fig = _figure(*SIZES["training_curves"])
+    axes = fig.subplots(2, 4).ravel()
+    colors = _colors("tab10", max(len(logs), 1), 0.0, 1.0) if len(logs) > 1 else ["C0"]
+    for ax, (key, name) in zip(axes, CURVES, strict=False):
+        drawn = False
+        for k, log in enumerate(logs):
+            pts = [(r["env_steps"], r[key]) for r in log if key in r and "env_steps" in r]
+            if not pts:
+                continue
+            x, y = np.asarray(pts, np.float64).T
+            ax.plot(x, y, color=colors[k], lw=1.2, label=names[k])
+            drawn = True
+        if not drawn:
+            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+        elif key == "q_loss" and all(r.get(key, 1) > 0 for log in logs for r in log):
+            ax.set_yscale("log")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("env steps", fontsize=8)
+        ax.tick_params(which="both", labelsize=7)
+        ax.grid(alpha=0.25, lw=0.5)
+    if len(logs) > 1:
+        axes[0].legend(fontsize=7, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return save(fig, path, formats, dpi)
+
+
+# ------------------------------------------------------------------------ all of it
+def figure_name(kind: str, n: int) -> str:
+    """File stem of a figure kind for an n-skill agent, after the paper's numbering:
+    latent fields are Fig. 1 at n = 2 and Fig. 8 otherwise, interpolations Fig. 3 at
+    n = 2 and Fig. 5 otherwise."""
+    stems = {"latent_field": "fig1_latent_field" if n == 2 else "fig8_latent_field",
+             "skill_paths": "fig2_skill_paths",
+             "interpolation": "fig3_interpolation" if n == 2 else "fig5_interpolation",
+             "random_skills": "fig4_random_skills",
+             "planning": "fig6_planning",
+             "waypoints": "fig7_waypoints",
+             "training_curves": "training_curves"}
+    if kind not in stems:
+        raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(stems)}")
+    return f"{stems[kind]}_n{n}"
+
+
+FIGURE_KINDS = ("latent_field", "skill_paths", "interpolation", "random_skills", "planning",
+                "waypoints", "training_curves")
+
+
+def paper_figures(agent, out_dir: str, metrics=None, kinds=FIGURE_KINDS, seed: int = 0,
+                  formats=FORMATS, dpi: int = DPI, progress=None,
+                  options=None) -> dict[str, list[str]]:
+    """Draw every figure kind for ``agent`` into ``out_dir``; ``metrics`` (records or a
+    run directory) for the training curves, which are skipped without them. ``options``:
+    ``{kind: {keyword: value}}`` passed on to that kind's function (e.g.
+    ``{"waypoints": {"max_steps": 600}}``). Returns ``{kind: paths}``. ``progress(kind)``
+    is called before each figure if given."""
+    n = agent.skills
+    fns = {"latent_field": latent_field, "skill_paths": skill_paths,
+           "interpolation": interpolation_paths, "random_skills": random_skill_paths,
+           "planning": planning_paths, "waypoints": waypoint_path}
+    options = options or {}
+    bad = sorted(set(options) - set(FIGURE_KINDS))
+    if bad:
+        raise ValueError(f"options for unknown figure kinds {bad}; allowed: "
+                         f"{', '.join(FIGURE_KINDS)}")
+    out = {}
+    for kind in kinds:
+        if kind not in FIGURE_KINDS:
+            raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(FIGURE_KINDS)}")
+        if (kind == "training_curves" and not metrics) or (kind == "interpolation" and n < 2):
+            continue
+        if progress is not None:
+            progress(kind)
+        path = os.path.join(out_dir, figure_name(kind, n))
+        kw = {"formats": formats, "dpi": dpi, **options.get(kind, {})}
+        if kind == "training_curves":
+            out[kind] = training_curves(metrics, path, **{"title": f"Training, n = {n}", **kw})
+        elif kind == "latent_field":
+            out[kind] = latent_field(agent, path, **kw)
+        else:
+            out[kind] = fns[kind](agent, path, **{"seed": seed, **kw})
+    return out

@@ -1,0 +1,26 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+
+import pytest  # noqa: E402
+
+
+def tiny_config(**changes):
+    """A config that trains in a second or two: for tests of plumbing, not of quality."""
+    from sags_brax.config import Config
+
+    base = dict(skills=2, iterations=2, num_envs=8, episode_length=50, buffer_size=800,
+                q_updates=10, batch_size=32, encoder_batch_size=50, checkpoint_every=1)
+    base.update(changes)
+    return Config(**base)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A finished 2-iteration run directory (no final eval)."""
+    import sags_brax
+
+    out = str(tmp_path_factory.mktemp("runs") / "tiny")
+    sags_brax.train(tiny_config(), out=out, progress=False, evaluate_at_end=False)
+    return out

@@ -1,0 +1,46 @@
+"""Config validation: every bad value names the field, the value and what is allowed."""
+
+import json
+
+import pytest
+
+from sags_brax.config import Config, ConfigError, author_config, from_dict, parse_override
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(skills=0), r"skills: 0 is out of range; allowed: \[1, 64\]"),
+    (dict(skills=10**6), r"skills: 1000000 is out of range"),
+    (dict(lr=-1e-3), r"lr: -0.001 is out of range; allowed: \(0.0, 1.0\]"),
+    (dict(encoder_lr=0.0), r"encoder_lr: 0.0 is out of range"),
+    (dict(discount=1.0), r"discount: 1.0 is out of range; allowed: \[0.0, 1.0\)"),
+    (dict(attention="gauss"), r"attention: 'gauss' is not allowed; allowed: exp, uniform"),
+    (dict(env="pong"), r"env: unknown env 'pong'; allowed: amoeba, planar"),
+    (dict(skills="8"), r"skills: expected an integer, got '8'"),
+    (dict(relabel=1), r"relabel: expected true or false, got 1"),
+    (dict(alpha=float("nan")), r"alpha: expected a finite number, got nan"),
+    (dict(buffer_size=100), r"buffer_size: 100 is smaller than one iteration"),
+])
+def test_bad_values_are_named(changes, message):
+    with pytest.raises(ConfigError, match=message):
+        Config(**changes)
+
+
+def test_config_is_frozen_and_round_trips():
+    cfg = Config(skills=2)
+    with pytest.raises(Exception):
+        cfg.skills = 3
+    again = from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg and cfg.replace(seed=3).seed == 3
+    assert author_config().batch_size == 32
+
+
+def test_unknown_keys_and_overrides():
+    with pytest.raises(ConfigError, match=r"unknown config keys \['skils'\]"):
+        from_dict({"skils": 3})
+    assert parse_override("lr=0.01") == ("lr", 0.01)
+    assert parse_override("relabel=false") == ("relabel", False)
+    with pytest.raises(ConfigError, match="skills: expected int, got 'x'"):
+        parse_override("skills=x")
+    with pytest.raises(ConfigError, match="expects key=value"):
+        parse_override("skills")
+    assert set(Config.help()) == set(Config().to_dict())

@@ -1,0 +1,175 @@
+"""Runs that survive: atomic checkpoints, resume after SIGKILL, divergence guard, logs."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+from conftest import tiny_config
+
+import sags_brax
+from sags_brax import checkpoint
+from sags_brax.cli import main
+from sags_brax.runner import DivergenceError
+
+PY = sys.executable
+
+
+def final_state(run_dir):
+    cfg = sags_brax.runner.read_run_config(run_dir)
+    from sags_brax.train import make_train
+
+    init, _ = make_train(cfg)
+    template = jax.jit(init)(jax.random.PRNGKey(0))
+    return checkpoint.restore(checkpoint.latest_checkpoint(run_dir), template)
+
+
+def write_cfg(path, **changes):
+    cfg = tiny_config(**changes)
+    path.write_text(json.dumps(cfg.to_dict()))
+    return str(path)
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([PY, "-m", "sags_brax.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_resume_after_sigkill_matches_uninterrupted(tmp_path):
+    cfg_file = write_cfg(tmp_path / "c.json", iterations=12, checkpoint_every=2,
+                         keep_checkpoints=2)
+    ref, cut = str(tmp_path / "ref"), str(tmp_path / "cut")
+    r = cli("train", "--config", cfg_file, "--out", ref, "--no-eval", "--quiet")
+    assert r.returncode == 0, r.stderr
+    proc = subprocess.Popen([PY, "-m", "sags_brax.cli", "train", "--config", cfg_file, "--out",
+                             cut, "--no-eval", "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not checkpoint.list_checkpoints(cut) and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(random.uniform(0.0, 0.5))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(checkpoint.list_checkpoints(cut))
+    r = cli("train", "--resume", cut, "--no-eval", "--quiet")
+    assert r.returncode == 0, r.stderr
+    a, b = final_state(ref), final_state(cut)
+    assert int(a.iteration) == int(b.iteration) == 12
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))  # bitwise on CPU
+    la = [json.loads(line) for line in open(os.path.join(ref, "metrics.jsonl"))]
+    lb = [json.loads(line) for line in open(os.path.join(cut, "metrics.jsonl"))]
+    assert [r["iteration"] for r in lb] == list(range(1, 13))
+    for ra, rb in zip(la, lb):
+        assert {k: v for k, v in ra.items() if k != "wall_time"} == \
+            {k: v for k, v in rb.items() if k != "wall_time"}
+    assert done >= 1 and len(checkpoint.list_checkpoints(cut)) == 2  # keeps the last K
+
+
+def test_corrupt_and_truncated_checkpoints_are_refused(tmp_path, tiny_run, capsys):
+    import shutil
+
+    run = str(tmp_path / "run")
+    shutil.copytree(tiny_run, run)
+    ck = checkpoint.latest_checkpoint(run)
+    data = open(ck, "rb").read()
+    open(ck, "wb").write(data[: len(data) // 2])
+    assert main(["eval", "--run", run]) == 2
+    assert "corrupt or truncated" in capsys.readouterr().err
+    open(ck, "wb").write(data[:-10] + b"0123456789")
+    assert main(["plan", "--run", run, "--goal", "0,0"]) == 2
+    assert "checksum mismatch" in capsys.readouterr().err
+    open(ck, "wb").write(b"hello")
+    assert main(["train", "--resume", run, "--quiet"]) == 2
+    assert "not a sags_brax checkpoint" in capsys.readouterr().err
+
+
+def test_run_of_another_version_or_bad_config(tmp_path, tiny_run, capsys):
+    import shutil
+
+    run = str(tmp_path / "run")
+    shutil.copytree(tiny_run, run)
+    cfg = json.load(open(os.path.join(run, "config.json")))
+    json.dump({**cfg, "version": 99}, open(os.path.join(run, "config.json"), "w"))
+    assert main(["eval", "--run", run]) == 2
+    assert "config version 99 is not supported" in capsys.readouterr().err
+    json.dump({**cfg, "skills": 3}, open(os.path.join(run, "config.json"), "w"))
+    assert main(["eval", "--run", run]) == 2   # checkpoint of a 2-skill net
+    assert "does not fit this config" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"skills": "two"}))
+    assert main(["train", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "skills: expected an integer, got 'two'" in capsys.readouterr().err
+    bad.write_text("{not json")
+    assert main(["train", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "is not valid JSON" in capsys.readouterr().err
+
+
+def test_divergence_guard_stops_and_keeps_last_good(tmp_path):
+    out = str(tmp_path / "div")
+    cfg = tiny_config(iterations=30, lr=1.0, encoder_lr=1.0, checkpoint_every=1)
+    with pytest.raises(DivergenceError, match=r"diverged at iteration (\d+): (\w+)") as e:
+        sags_brax.train(cfg, out, progress=False, evaluate_at_end=False)
+    bad_iter = int(str(e.value).split("iteration ")[1].split(":")[0])
+    ckpts = checkpoint.list_checkpoints(out)
+    assert ckpts and ckpts[-1].endswith(f"ckpt_{bad_iter - 1:08d}.msgpack")
+    state = final_state(out)
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.q_params))
+    log = [json.loads(line) for line in open(os.path.join(out, "metrics.jsonl"))]
+    assert len(log) == bad_iter - 1
+
+
+def test_force_refuses_to_clear_a_non_run(tmp_path, capsys):
+    other = tmp_path / "notarun"
+    other.mkdir()
+    (other / "precious.txt").write_text("keep me")
+    assert main(["train", "--out", str(other), "--force", "--quiet"]) == 2
+    assert "refuses to clear" in capsys.readouterr().err
+    assert (other / "precious.txt").exists()
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """Mount a tiny tmpfs (as root); yields a function mount(size, readonly) -> path."""
+    mounted = []
+
+    def mount(size="64k", readonly=False):
+        d = tmp_path / f"mnt{len(mounted)}"
+        d.mkdir()
+        opts = f"size={size}" + (",ro" if readonly else "")
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(d)],
+                           capture_output=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+        mounted.append(d)
+        return d
+
+    yield mount
+    for d in mounted:
+        subprocess.run(["umount", str(d)], capture_output=True)
+
+
+def test_read_only_output_directory(tmpfs, capsys):
+    ro = tmpfs(readonly=True)
+    assert main(["train", "--out", str(ro / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot write to output directory" in err
+    assert "Read-only file system" in err
+
+
+def test_full_disk_is_one_line_and_leaves_no_partial_checkpoint(tmpfs, tmp_path, capsys):
+    full = tmpfs(size="96k")
+    cfg_file = write_cfg(tmp_path / "c.json", iterations=3)
+    code = main(["train", "--config", cfg_file, "--out", str(full / "run"), "--quiet",
+                 "--no-eval"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "No space left on device" in err[0]
+    leftovers = [f for f in os.listdir(full / "run" / "checkpoints") if ".tmp" in f] \
+        if os.path.isdir(full / "run" / "checkpoints") else []
+    assert leftovers == []

@@ -1,0 +1,88 @@
+"""The trainer: target refresh, relabelling, determinism, and a short run that learns."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from conftest import tiny_config
+
+import sags_brax
+from sags_brax.agent import Agent
+from sags_brax.evaluation import EvalProtocol, evaluate
+from sags_brax.train import make_train
+
+
+def one_step(cfg):
+    init, step = make_train(cfg)
+    s0 = init(jax.random.PRNGKey(cfg.seed))
+    s1, m = jax.jit(step)(s0)
+    return s0, s1, m, make_train
+
+
+def tree_equal(a, b):
+    return all(bool(jnp.array_equal(x, y)) for x, y in zip(jax.tree.leaves(a),
+                                                           jax.tree.leaves(b)))
+
+
+def test_target_network_really_refreshes():
+    _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=5))
+    assert int(s1.q_steps) == 10 and tree_equal(s1.target_params, s1.q_params)
+    s0, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=7))
+    # refreshed once (after update 7): neither the initial nor the latest parameters
+    assert not tree_equal(s1.target_params, s1.q_params)
+    assert not tree_equal(s1.target_params, s0.q_params)
+    _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=11))
+    assert tree_equal(s1.target_params, s0.q_params)
+
+
+def test_rewards_use_encoder_before_its_update_and_relabel():
+    from sags_brax.encoder import encode
+    from sags_brax.skills import sags_reward
+
+    for relabel in (True, False):
+        cfg = tiny_config(relabel=relabel, encoder_lr=1e-2, q_updates=1)
+        init, step = make_train(cfg)
+        s0 = init(jax.random.PRNGKey(0))
+        s1, _ = jax.jit(step)(s0)
+        s2, _ = jax.jit(step)(s1)
+        assert not tree_equal(s1.enc_params, s0.enc_params)
+        b = s2.buffer
+        from sags_brax.train import make_env, make_networks
+
+        nets = make_networks(cfg, make_env(cfg))
+
+        def r_with(params):
+            lat = encode(nets.encoder, params, b.obs, cfg.encoder_features, cfg.latent_scale)
+            return sags_reward(b.a[:, None], b.c[:, None], lat[:, :-1], lat[:, 1:],
+                               cfg.reward_scale, cfg.sigmoid_floor)
+
+        n = cfg.num_envs
+        old, new = slice(0, n), slice(n, 2 * n)   # episodes of iteration 1 and 2
+        np.testing.assert_allclose(b.reward[new], r_with(s1.enc_params)[new], rtol=1e-5,
+                                   atol=1e-5)
+        if relabel:   # iteration-1 episodes relabelled by the encoder of iteration 2
+            np.testing.assert_allclose(b.reward[old], r_with(s1.enc_params)[old], rtol=1e-5,
+                                       atol=1e-5)
+        else:         # kept as stored at collection
+            np.testing.assert_allclose(b.reward[old], r_with(s0.enc_params)[old], rtol=1e-5,
+                                       atol=1e-5)
+
+
+def test_same_seed_same_metrics_other_seed_differs():
+    runs = [sags_brax.train(tiny_config(seed=s), progress=False, evaluate_at_end=False).metrics
+            for s in (0, 0, 1)]
+    strip = lambda log: [{k: v for k, v in r.items() if k != "wall_time"} for r in log]
+    assert strip(runs[0]) == strip(runs[1])
+    assert strip(runs[0]) != strip(runs[2])
+
+
+def test_short_training_beats_untrained_on_goal_hit():
+    cfg = sags_brax.Config(skills=8, iterations=40, seed=3)
+    protocol = EvalProtocol(goals=30, tours=2)
+    init, _ = make_train(cfg)
+    s0 = init(jax.random.PRNGKey(cfg.seed))
+    untrained = evaluate(Agent(cfg, s0.q_params, s0.enc_params), seed=7, protocol=protocol)
+    trained = sags_brax.train(cfg, progress=False, evaluate_at_end=False)
+    ev = evaluate(trained, seed=7, protocol=protocol)
+    assert untrained["goal_hit"] <= 0.2
+    assert ev["goal_hit"] >= 0.6 and ev["goal_hit"] > untrained["goal_hit"] + 0.4
+    assert ev["coverage"] > untrained["coverage"] + 0.2
