@@ -7,12 +7,20 @@ Quick start::
     obs, arrived = agent.reach([0.5, -0.3])
 """
 
-from sags_brax import envs
-from sags_brax.agent import Agent, load
-from sags_brax.config import Config
-from sags_brax.envs import make
-from sags_brax.evaluation import evaluate
-from sags_brax.runner import train
+import contextlib as _contextlib
+import io as _io
+
+# mujoco.mjx prints "Failed to import warp" to stdout when its optional GPU backend is not
+# installed; that would corrupt the JSON our CLI prints. Import it once, quietly.
+with _contextlib.redirect_stdout(_io.StringIO()):
+    import mujoco.mjx.warp  # noqa: F401
+
+from sags_brax import envs  # noqa: E402
+from sags_brax.agent import Agent, load  # noqa: E402
+from sags_brax.config import Config  # noqa: E402
+from sags_brax.envs import make  # noqa: E402
+from sags_brax.evaluation import evaluate  # noqa: E402
+from sags_brax.runner import train  # noqa: E402
 
 __all__ = ["Agent", "Config", "envs", "evaluate", "load", "make", "train"]
 __version__ = "0.1.0"

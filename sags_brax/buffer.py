@@ -53,11 +53,19 @@ class EpisodeBuffer:
             ptr=(self.ptr + k) % self.capacity,
         )
 
-    def sample(self, key: jax.Array, batch: int):
-        """Uniform transitions from the filled episodes:
-        ``(obs_t, obs_t1, a, c, action, reward)``, each with a leading ``batch`` axis."""
+    def sample_indices(self, key: jax.Array, shape: tuple[int, ...]):
+        """Uniform ``(episode, step)`` indices of stored transitions, of ``shape`` each.
+        Drawing all of an iteration's indices at once keeps the RNG out of the update loop."""
         ke, kt = jax.random.split(key)
-        e = jax.random.randint(ke, (batch,), 0, self.size)
-        t = jax.random.randint(kt, (batch,), 0, self.action.shape[1])
+        e = jax.random.randint(ke, shape, 0, self.size)
+        t = jax.random.randint(kt, shape, 0, self.action.shape[1])
+        return e, t
+
+    def gather(self, e: jax.Array, t: jax.Array):
+        """Transitions at indices ``(e, t)``: ``(obs_t, obs_t1, a, c, action, reward)``."""
         return (self.obs[e, t], self.obs[e, t + 1], self.a[e], self.c[e],
                 self.action[e, t], self.reward[e, t])
+
+    def sample(self, key: jax.Array, batch: int):
+        """``batch`` uniform transitions (see ``gather``)."""
+        return self.gather(*self.sample_indices(key, (batch,)))

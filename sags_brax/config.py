@@ -29,7 +29,8 @@ class Config:
     env: str = _f("amoeba", "environment name (see sags_brax.envs.ENV_NAMES)")
     skills: int = _f(8, "number of skills n = latent dimensions", lo=1, hi=64)
     seed: int = _f(0, "random seed", lo=0, hi=2**31 - 1)
-    random_start: bool = _f(False, "start episodes at random states instead of the origin")
+    random_start: bool = _f(True, "start training episodes at random states (uniform position "
+                             "and heading) instead of the origin")
     # --- collection ---
     iterations: int = _f(250, "training iterations (collect -> policy -> encoder)", lo=1,
                          hi=10**7)
@@ -52,7 +53,7 @@ class Config:
     lambda_l: float = _f(1.0, "weight of the L2 term on latent steps in J_L", lo=0.0, hi=1e6)
     l2_penalty: str = _f("norm", "J_L's L2 term on latent steps: norm = ||dl||_2 (the paper), "
                          "squared = ||dl||_2^2", choices=("norm", "squared"))
-    encoder_lr: float = _f(3e-5, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
+    encoder_lr: float = _f(3e-6, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
     encoder_batch_size: int = _f(256, "encoder minibatch (transitions)", lo=1, hi=10**6)
     encoder_epochs: int = _f(1, "epochs of encoder updates over each new batch", lo=0, hi=1000)
     # --- soft Q-learning ---
@@ -211,6 +212,6 @@ def author_config(**changes) -> Config:
                 batch_size=32, q_updates=1200, buffer_size=32000, relabel=True,
                 encoder_batch_size=32, encoder_epochs=1, reward_scale=100.0,
                 latent_scale=10.0, sigmoid_floor=1e-3, lambda_l=1.0, attention="exp",
-                iterations=100, target_period=1200)
+                iterations=100, target_period=1200, random_start=False)
     base.update(changes)
     return Config(**base)

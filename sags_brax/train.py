@@ -25,6 +25,7 @@ from sags_brax.networks import MLP, q_input
 from sags_brax.skills import log_q, sample_skills, sags_reward
 
 
+
 @struct.dataclass
 class TrainState:
     q_params: Any
@@ -102,9 +103,9 @@ def make_train(config: Config, env=None):
         obs = jnp.concatenate([obs, last.obs[None]], axis=0)  # [T + 1, E, obs]
         return jnp.swapaxes(obs, 0, 1), a, c, actions.T.astype(jnp.int32), entropy.mean()
 
-    def q_update(carry, key):
+    def q_update(carry, idx):
         q_params, target, opt, steps, buffer = carry
-        o, o1, a, c, act, r = buffer.sample(key, cfg.batch_size)
+        o, o1, a, c, act, r = buffer.gather(*idx)
         w = a * c
 
         def loss_fn(p):
@@ -118,7 +119,7 @@ def make_train(config: Config, env=None):
         q_params = optax.apply_updates(q_params, upd)
         steps = steps + 1
         refresh = steps % cfg.target_period == 0
-        target = jax.tree.map(lambda t, p: jnp.where(refresh, p, t), target, q_params)
+        target = jax.lax.cond(refresh, lambda: q_params, lambda: target)
         return (q_params, target, opt, steps, buffer), (loss, q_mean)
 
     def enc_update(carry, batch):
@@ -144,7 +145,8 @@ def make_train(config: Config, env=None):
 
         carry = (ts.q_params, ts.target_params, ts.q_opt, ts.q_steps, buffer)
         carry, (q_loss, q_mean) = jax.lax.scan(q_update, carry,
-                                               jax.random.split(k_q, cfg.q_updates))
+                                               buffer.sample_indices(
+                                                   k_q, (cfg.q_updates, cfg.batch_size)))
         q_params, target, q_opt, q_steps, _ = carry
 
         # Encoder: epochs over the new transitions only.
