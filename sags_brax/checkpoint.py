@@ -82,11 +82,24 @@ def read_payload(path: str) -> bytes:
 def restore(path: str, template):
     """Restore a ``TrainState`` saved by ``save`` into the structure of ``template``."""
     payload = read_payload(path)
+    import jax
+    import numpy as np
+
     try:
-        return serialization.from_bytes(template, payload)
+        state = serialization.from_bytes(template, payload)
     except Exception as e:  # flax raises several types on a mismatched tree
         raise CheckpointError(f"checkpoint {path!r} does not fit this config "
                               f"({type(e).__name__}: {str(e)[:200]})") from None
+    # from_bytes keeps whatever shapes the file holds: check them against the config's
+    want = jax.tree_util.tree_leaves_with_path(template)
+    got = jax.tree.leaves(state)
+    for (where, a), b in zip(want, got):
+        if np.shape(a) != np.shape(b):
+            raise CheckpointError(
+                f"checkpoint {path!r} does not fit this config: "
+                f"{jax.tree_util.keystr(where)} has shape {np.shape(b)}, the config needs "
+                f"{np.shape(a)}")
+    return state
 
 
 def restore_params(path: str, config):

@@ -56,15 +56,18 @@ def test_rewards_use_encoder_before_its_update_and_relabel():
                                cfg.reward_scale, cfg.sigmoid_floor)
 
         n = cfg.num_envs
+        # float32 rounding differs between batch shapes: rewards are scaled by 100
+        TOL = 0.03
+        # ... and the encoder moved far more than that, so the checks below can tell
+        assert np.abs(r_with(s1.enc_params) - r_with(s0.enc_params))[: 2 * n].max() > 30 * TOL
         old, new = slice(0, n), slice(n, 2 * n)   # episodes of iteration 1 and 2
-        np.testing.assert_allclose(b.reward[new], r_with(s1.enc_params)[new], rtol=1e-5,
-                                   atol=1e-5)
+        np.testing.assert_allclose(b.reward[new], r_with(s1.enc_params)[new], rtol=0, atol=TOL)
         if relabel:   # iteration-1 episodes relabelled by the encoder of iteration 2
-            np.testing.assert_allclose(b.reward[old], r_with(s1.enc_params)[old], rtol=1e-5,
-                                       atol=1e-5)
+            np.testing.assert_allclose(b.reward[old], r_with(s1.enc_params)[old], rtol=0,
+                                       atol=TOL)
         else:         # kept as stored at collection
-            np.testing.assert_allclose(b.reward[old], r_with(s0.enc_params)[old], rtol=1e-5,
-                                       atol=1e-5)
+            np.testing.assert_allclose(b.reward[old], r_with(s0.enc_params)[old], rtol=0,
+                                       atol=TOL)
 
 
 def test_same_seed_same_metrics_other_seed_differs():
