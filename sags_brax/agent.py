@@ -12,8 +12,7 @@ import numpy as np
 
 from sags_brax import envs
 from sags_brax.config import Config, ConfigError, from_dict
-from sags_brax.planning import (ATTENTION_RULES, follow_waypoints, make_policy,
-                                skill_rollout)
+from sags_brax.planning import ATTENTION_RULES, follow_waypoints, make_policy, skill_rollout
 from sags_brax.train import make_env, make_networks
 
 

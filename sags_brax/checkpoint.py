@@ -93,7 +93,7 @@ def restore(path: str, template):
     # from_bytes keeps whatever shapes the file holds: check them against the config's
     want = jax.tree_util.tree_leaves_with_path(template)
     got = jax.tree.leaves(state)
-    for (where, a), b in zip(want, got):
+    for (where, a), b in zip(want, got, strict=True):
         if np.shape(a) != np.shape(b):
             raise CheckpointError(
                 f"checkpoint {path!r} does not fit this config: "

@@ -25,9 +25,9 @@ def encoder_loss(l_t1, l_t, a, c, lambda_l: float, floor: float = 0.0, l2: str =
 
     Gradient flows only through ``L(s_{t+1})``: ``L(s_t)`` is wrapped in ``stop_gradient``
     here, so a caller may pass the live encoder output for both (the paper found this
-    crucial). ``l2="squared"`` uses ``lambda_L * ||dl||_2^2`` instead: its pull vanishes for
-    small steps and grows for large ones, so the latent scale has a stable equilibrium
-    (see the README's comparison). The paper prints ``L(s_{t+1}) - L(s_1)`` inside the sigmoid: a typo.
+    crucial). ``l2="squared"`` uses ``lambda_L * ||dl||_2^2`` instead (an experiment; in
+    the README's comparison it collapsed the latent). The paper prints
+    ``L(s_{t+1}) - L(s_1)`` inside the sigmoid: a typo.
     """
     dl = l_t1 - jax.lax.stop_gradient(l_t)
     score = jnp.sum(a * clamped_log_sigmoid(c * dl, floor), axis=-1)

@@ -22,8 +22,7 @@ from sags_brax.buffer import EpisodeBuffer
 from sags_brax.config import Config
 from sags_brax.encoder import encode, encoder_loss, make_encoder
 from sags_brax.networks import MLP, q_input
-from sags_brax.skills import log_q, sample_skills, sags_reward
-
+from sags_brax.skills import log_q, sags_reward, sample_skills
 
 
 @struct.dataclass

@@ -1,5 +1,6 @@
 """Config validation: every bad value names the field, the value and what is allowed."""
 
+import dataclasses
 import json
 
 import pytest
@@ -27,7 +28,7 @@ def test_bad_values_are_named(changes, message):
 
 def test_config_is_frozen_and_round_trips():
     cfg = Config(skills=2)
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.skills = 3
     again = from_dict(json.loads(json.dumps(cfg.to_dict())))
     assert again == cfg and cfg.replace(seed=3).seed == 3

@@ -61,12 +61,12 @@ def test_resume_after_sigkill_matches_uninterrupted(tmp_path):
     assert r.returncode == 0, r.stderr
     a, b = final_state(ref), final_state(cut)
     assert int(a.iteration) == int(b.iteration) == 12
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))  # bitwise on CPU
     la = [json.loads(line) for line in open(os.path.join(ref, "metrics.jsonl"))]
     lb = [json.loads(line) for line in open(os.path.join(cut, "metrics.jsonl"))]
     assert [r["iteration"] for r in lb] == list(range(1, 13))
-    for ra, rb in zip(la, lb):
+    for ra, rb in zip(la, lb, strict=True):
         assert {k: v for k, v in ra.items() if k != "wall_time"} == \
             {k: v for k, v in rb.items() if k != "wall_time"}
     assert done >= 1 and len(checkpoint.list_checkpoints(cut)) == 2  # keeps the last K

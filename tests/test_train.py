@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from conftest import tiny_config
 
 import sags_brax
@@ -20,7 +21,7 @@ def one_step(cfg):
 
 def tree_equal(a, b):
     return all(bool(jnp.array_equal(x, y)) for x, y in zip(jax.tree.leaves(a),
-                                                           jax.tree.leaves(b)))
+                                                           jax.tree.leaves(b), strict=True))
 
 
 def test_target_network_really_refreshes():
@@ -34,40 +35,40 @@ def test_target_network_really_refreshes():
     assert tree_equal(s1.target_params, s0.q_params)
 
 
-def test_rewards_use_encoder_before_its_update_and_relabel():
+@pytest.mark.parametrize("relabel", [True, False])
+def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
     from sags_brax.encoder import encode
     from sags_brax.skills import sags_reward
 
-    for relabel in (True, False):
-        cfg = tiny_config(relabel=relabel, encoder_lr=1e-2, q_updates=1)
-        init, step = make_train(cfg)
-        s0 = init(jax.random.PRNGKey(0))
-        s1, _ = jax.jit(step)(s0)
-        s2, _ = jax.jit(step)(s1)
-        assert not tree_equal(s1.enc_params, s0.enc_params)
-        b = s2.buffer
-        from sags_brax.train import make_env, make_networks
+    cfg = tiny_config(relabel=relabel, encoder_lr=1e-2, q_updates=1)
+    init, step = make_train(cfg)
+    s0 = init(jax.random.PRNGKey(0))
+    s1, _ = jax.jit(step)(s0)
+    s2, _ = jax.jit(step)(s1)
+    assert not tree_equal(s1.enc_params, s0.enc_params)
+    b = s2.buffer
+    from sags_brax.train import make_env, make_networks
 
-        nets = make_networks(cfg, make_env(cfg))
+    nets = make_networks(cfg, make_env(cfg))
 
-        def r_with(params):
-            lat = encode(nets.encoder, params, b.obs, cfg.encoder_features, cfg.latent_scale)
-            return sags_reward(b.a[:, None], b.c[:, None], lat[:, :-1], lat[:, 1:],
-                               cfg.reward_scale, cfg.sigmoid_floor)
+    def r_with(params):
+        lat = encode(nets.encoder, params, b.obs, cfg.encoder_features, cfg.latent_scale)
+        return sags_reward(b.a[:, None], b.c[:, None], lat[:, :-1], lat[:, 1:],
+                           cfg.reward_scale, cfg.sigmoid_floor)
 
-        n = cfg.num_envs
-        # float32 rounding differs between batch shapes: rewards are scaled by 100
-        TOL = 0.03
-        # ... and the encoder moved far more than that, so the checks below can tell
-        assert np.abs(r_with(s1.enc_params) - r_with(s0.enc_params))[: 2 * n].max() > 30 * TOL
-        old, new = slice(0, n), slice(n, 2 * n)   # episodes of iteration 1 and 2
-        np.testing.assert_allclose(b.reward[new], r_with(s1.enc_params)[new], rtol=0, atol=TOL)
-        if relabel:   # iteration-1 episodes relabelled by the encoder of iteration 2
-            np.testing.assert_allclose(b.reward[old], r_with(s1.enc_params)[old], rtol=0,
-                                       atol=TOL)
-        else:         # kept as stored at collection
-            np.testing.assert_allclose(b.reward[old], r_with(s0.enc_params)[old], rtol=0,
-                                       atol=TOL)
+    n = cfg.num_envs
+    # float32 rounding differs between batch shapes: rewards are scaled by 100
+    TOL = 0.03
+    # ... and the encoder moved far more than that, so the checks below can tell
+    assert np.abs(r_with(s1.enc_params) - r_with(s0.enc_params))[: 2 * n].max() > 30 * TOL
+    old, new = slice(0, n), slice(n, 2 * n)   # episodes of iteration 1 and 2
+    np.testing.assert_allclose(b.reward[new], r_with(s1.enc_params)[new], rtol=0, atol=TOL)
+    if relabel:   # iteration-1 episodes relabelled by the encoder of iteration 2
+        np.testing.assert_allclose(b.reward[old], r_with(s1.enc_params)[old], rtol=0,
+                                   atol=TOL)
+    else:         # kept as stored at collection
+        np.testing.assert_allclose(b.reward[old], r_with(s0.enc_params)[old], rtol=0,
+                                   atol=TOL)
 
 
 def test_same_seed_same_metrics_other_seed_differs():

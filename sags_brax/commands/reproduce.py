@@ -113,7 +113,7 @@ def run(args) -> int:
     reproduce(parse_seeds(args.seeds), parse_skills(args.skills), iterations=args.iterations,
               env=args.env, overrides=overrides, out=args.out, runs_dir=args.runs,
               reuse=args.reuse, figures=not args.no_figures, formats=formats,
-              progress=not args.quiet, argv=sys.argv[1:])
+              progress=not args.quiet, argv=[a for a in sys.argv[1:] if a != "reproduce"])
     return 0
 
 
