@@ -110,10 +110,11 @@ def run(args) -> int:
             raise UsageError(f"--set {k}=... is not allowed here; use --{k}"
                              + ("s" if k in ("skills", "seed") else ""))
     formats = parse_list(args.formats, ALLOWED_FORMATS, "format")
+    argv = sys.argv[2:] if sys.argv[1:2] == ["reproduce"] else sys.argv[1:]
     reproduce(parse_seeds(args.seeds), parse_skills(args.skills), iterations=args.iterations,
               env=args.env, overrides=overrides, out=args.out, runs_dir=args.runs,
               reuse=args.reuse, figures=not args.no_figures, formats=formats,
-              progress=not args.quiet, argv=[a for a in sys.argv[1:] if a != "reproduce"])
+              progress=not args.quiet, argv=argv)
     return 0
 
 
