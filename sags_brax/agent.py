@@ -12,27 +12,18 @@ import numpy as np
 
 from sags_brax import envs
 from sags_brax.config import Config, ConfigError, from_dict
-from sags_brax.planning import ATTENTION_RULES, follow_waypoints, make_policy, skill_rollout
+from sags_brax.planning import (
+    ATTENTION_RULES,
+    check_points,
+    follow_waypoints,
+    make_policy,
+    skill_rollout,
+)
 from sags_brax.train import make_env, make_networks
 
 
 class RunError(ValueError):
     """A run directory is missing, incomplete or of another version."""
-
-
-def _check_xy(points, what: str) -> np.ndarray:
-    arr = np.asarray(points, np.float32)
-    if arr.ndim == 1:
-        arr = arr[None]
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise ValueError(f"{what} must be x,y pairs, got an array of shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be finite numbers, got {arr.tolist()}")
-    bad = np.abs(arr) > 1.0
-    if bad.any():
-        p = arr[np.argwhere(bad)[0][0]].tolist()
-        raise ValueError(f"{what} {p} is outside the arena; allowed: x and y in [-1, 1]")
-    return arr
 
 
 class Agent:
@@ -92,7 +83,7 @@ class Agent:
             s = np.concatenate([s, [0.0]])
         if s.shape[0] != 3:
             raise ValueError(f"start must be x,y or x,y,heading, got {start!r}")
-        _check_xy(s[:2], "start")
+        check_points(s[:2], "start")
         return jnp.asarray(s)
 
     def rollout(self, w, steps: int = 200, key=None, alpha: float = 0.01, start=None):
@@ -115,7 +106,7 @@ class Agent:
         if rule not in ATTENTION_RULES:
             raise ValueError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
-        wps = _check_xy(waypoints_xy, "waypoint")
+        wps = check_points(waypoints_xy, "waypoint")
         key = jax.random.PRNGKey(0) if key is None else key
         obs, reached = self._follow(self.q_params, self.enc_params, jnp.asarray(wps), key,
                                     self._start(start), float(radius),
@@ -125,7 +116,7 @@ class Agent:
     def reach(self, goal_xy, max_steps: int = 400, radius: float = 0.05, key=None,
               alpha: float = 0.01, rule: str = "direction", start=None):
         """Plan closed loop to ``goal_xy``; ``(observations, arrived)``."""
-        goal = _check_xy(goal_xy, "goal")
+        goal = check_points(goal_xy, "goal")
         if goal.shape[0] != 1:
             raise ValueError(f"a goal is one x,y pair, got {goal.shape[0]}")
         return self.follow(goal, max_steps, radius, key, alpha, rule, start)

@@ -15,11 +15,29 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sags_brax.agents import soft_q
 from sags_brax.networks import q_input
 
 ATTENTION_RULES = ("direction", "paper", "argmax")
+
+
+def check_points(points, what: str) -> np.ndarray:
+    """``[k, 2]`` finite x, y points inside the arena [-1, 1]^2, else a one-line
+    ``ValueError`` naming the bad point and what is allowed."""
+    arr = np.asarray(points, np.float32)
+    if arr.ndim == 1:
+        arr = arr[None]
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
+        raise ValueError(f"{what} must be x,y pairs, got an array of shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite numbers, got {arr.tolist()}")
+    bad = np.abs(arr) > 1.0
+    if bad.any():
+        p = arr[np.argwhere(bad)[0][0]].tolist()
+        raise ValueError(f"{what} {p} is outside the arena; allowed: x and y in [-1, 1]")
+    return arr
 
 
 def plan_skill(dl: jax.Array, rule: str = "direction"):

@@ -212,18 +212,12 @@ FILMS: dict[str, Film] = {"amoeba": _PLANAR_FILM, "planar": _PLANAR_FILM}
 
 def check_points(points, what: str) -> np.ndarray:
     """``[k, 2]`` finite points in the arena [-1, 1]^2, else a one-line ``RenderError``."""
-    arr = np.asarray(points, np.float64)
-    if arr.ndim == 1:
-        arr = arr[None]
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise RenderError(f"{what} must be x,y pairs, got an array of shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise RenderError(f"{what} must be finite numbers, got {arr.tolist()}")
-    bad = np.abs(arr) > 1.0
-    if bad.any():
-        p = arr[np.argwhere(bad)[0][0]].tolist()
-        raise RenderError(f"{what} {p} is outside the arena; allowed: x and y in [-1, 1]")
-    return arr
+    from sags_brax.planning import check_points as check
+
+    try:
+        return check(points, what).astype(np.float64)
+    except ValueError as e:
+        raise RenderError(str(e)) from None
 
 
 def check_skill(w, skills: int) -> np.ndarray:

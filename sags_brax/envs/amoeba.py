@@ -29,6 +29,17 @@ def amoeba_dynamics(pose: jax.Array, action: jax.Array) -> jax.Array:
     return jnp.stack([x, y, th], axis=-1)
 
 
+def start_pose(rng: jax.Array, random_start: bool) -> jax.Array:
+    """The pose an episode starts from: the origin with heading 0, or (``random_start``)
+    a uniform position in the arena with a uniform heading."""
+    if not random_start:
+        return jnp.zeros(3)
+    k1, k2 = jax.random.split(rng)
+    xy = jax.random.uniform(k1, (2,), minval=-ARENA, maxval=ARENA)
+    th = jax.random.uniform(k2, (1,), minval=-jnp.pi, maxval=jnp.pi)
+    return jnp.concatenate([xy, th])
+
+
 def pose_to_obs(pose: jax.Array) -> jax.Array:
     """``[x, y, th] -> [x, y, cos th, sin th]``."""
     th = pose[..., 2]
@@ -49,14 +60,8 @@ class Amoeba(Env):
         self.random_start = bool(random_start)
 
     def reset(self, rng: jax.Array) -> State:
-        if self.random_start:
-            k1, k2 = jax.random.split(rng)
-            xy = jax.random.uniform(k1, (2,), minval=-ARENA, maxval=ARENA)
-            th = jax.random.uniform(k2, (1,), minval=-jnp.pi, maxval=jnp.pi)
-            pose = jnp.concatenate([xy, th])
-        else:
-            pose = jnp.zeros(3)
-        return self._state(pose, State(None, None, None, None, {}, {}))
+        return self._state(start_pose(rng, self.random_start),
+                           State(None, None, None, None, {}, {}))
 
     def reset_at(self, rng: jax.Array, pose: jax.Array) -> State:
         """Reset to a given pose ``[x, y, th]`` (x, y clipped to the arena)."""

@@ -30,10 +30,11 @@ import mujoco
 from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
+from sags_brax.envs.amoeba import ARENA, start_pose
+
 ASSETS = Path(__file__).resolve().parent.parent.parent / "assets"
 MODEL_PATH = ASSETS / "planar_body.xml"
 N_FRAMES = 5  # physics substeps per control step
-ARENA = 1.0
 
 
 def model_path() -> Path:
@@ -75,14 +76,7 @@ class PlanarBody(PipelineEnv):
 
     # -- Brax Env API --
     def reset(self, rng: jax.Array) -> State:
-        if self.random_start:
-            k1, k2 = jax.random.split(rng)
-            xy = jax.random.uniform(k1, (2,), minval=-ARENA, maxval=ARENA)
-            th = jax.random.uniform(k2, (1,), minval=-jnp.pi, maxval=jnp.pi)
-            pose = jnp.concatenate([xy, th])
-        else:
-            pose = jnp.zeros(3)
-        return self._reset_pose(pose)
+        return self._reset_pose(start_pose(rng, self.random_start))
 
     def reset_at(self, rng: jax.Array, pose: jax.Array) -> State:
         """Start at rest at the pose ``[x, y, th]`` (x, y clipped to the arena)."""
