@@ -12,13 +12,7 @@ import numpy as np
 
 from sags_brax import envs
 from sags_brax.config import Config, ConfigError, from_dict
-from sags_brax.planning import (
-    ATTENTION_RULES,
-    check_points,
-    follow_waypoints,
-    make_policy,
-    skill_rollout,
-)
+from sags_brax.planning import ATTENTION_RULES, check_points, make_policy
 from sags_brax.train import make_env, make_networks
 
 
@@ -56,21 +50,6 @@ class Agent:
     def _encode(self):
         return jax.jit(lambda ep, obs: self.policy(self.q_params, ep).latent_fn(obs))
 
-    @functools.cached_property
-    def _rollout(self):
-        @functools.partial(jax.jit, static_argnames=("steps", "alpha"))
-        def f(qp, ep, w, key, start, steps, alpha):
-            return skill_rollout(self.policy(qp, ep), w, steps, key, alpha, start)
-        return f
-
-    @functools.cached_property
-    def _follow(self):
-        @functools.partial(jax.jit, static_argnames=("max_steps", "alpha", "rule"))
-        def f(qp, ep, wps, key, start, radius, max_steps, alpha, rule):
-            return follow_waypoints(self.policy(qp, ep), wps, max_steps, radius, key, alpha,
-                                    rule, start)
-        return f
-
     def encode(self, obs) -> jax.Array:
         """``L(s)`` for observations ``[..., obs_size]``: ``[..., skills]``."""
         return self._encode(self.enc_params, jnp.asarray(obs, jnp.float32))
@@ -94,9 +73,10 @@ class Agent:
         if w.shape[0] != self.skills:
             raise ValueError(f"skill w has {w.shape[0]} entries; this agent has "
                              f"{self.skills} skills")
-        key = jax.random.PRNGKey(0) if key is None else key
-        return self._rollout(self.q_params, self.enc_params, w, key, self._start(start),
-                             steps=int(steps), alpha=float(alpha))
+        from sags_brax import batched  # the jitted kernels shared by agents of one structure
+
+        return batched.rollouts(self, w[None], int(steps), float(alpha), key,
+                                self._start(start))[0]
 
     def follow(self, waypoints_xy, max_steps: int = 400, radius: float = 0.05, key=None,
                alpha: float = 0.01, rule: str = "direction", start=None):
@@ -107,11 +87,11 @@ class Agent:
             raise ValueError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
         wps = check_points(waypoints_xy, "waypoint")
-        key = jax.random.PRNGKey(0) if key is None else key
-        obs, reached = self._follow(self.q_params, self.enc_params, jnp.asarray(wps), key,
-                                    self._start(start), float(radius),
-                                    max_steps=int(max_steps), alpha=float(alpha), rule=rule)
-        return obs, bool(np.all(np.asarray(reached) >= 0))
+        from sags_brax import batched
+
+        obs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
+                                     float(radius), rule, key, self._start(start))
+        return obs[0], bool(np.all(reached[0] >= 0))
 
     def reach(self, goal_xy, max_steps: int = 400, radius: float = 0.05, key=None,
               alpha: float = 0.01, rule: str = "direction", start=None):

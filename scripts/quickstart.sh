@@ -7,5 +7,5 @@ SB=.venv/bin/sags-brax
 $SB train --env amoeba --skills 8 --seed 0 --out runs/a8 --force
 $SB figures --run runs/a8 --out runs/a8/figs --formats png
 $SB render --run runs/a8 --out runs/a8/skills.mp4 --random 4
-$SB render --run runs/a8 --out runs/a8/tour.mp4 --waypoints "0.6,0.6 -0.6,0.6 -0.6,-0.6 0.6,-0.6"
+$SB render --run runs/a8 --out runs/a8/tour.mp4 --waypoints "0.6,0.6 -0.6,0.6 -0.6,-0.6 0.6,-0.6" --steps 800
 echo "done: runs/a8/eval.json, runs/a8/figs/, runs/a8/skills.mp4, runs/a8/tour.mp4"
