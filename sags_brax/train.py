@@ -4,7 +4,7 @@
 One ``step`` = collect ``num_envs`` episodes (``vmap`` over envs, ``scan`` over time, one
 skill per episode) -> SAGS rewards with the encoder as it was before this iteration ->
 insert into the replay buffer (and relabel it) -> ``q_updates`` soft-Q updates -> encoder
-updates on the new episodes only. Python runs only the outer loop (``sags_brax.run``).
+updates on the new episodes only. Python runs only the outer loop (``sags_brax.runner``).
 """
 
 from __future__ import annotations
@@ -69,10 +69,12 @@ def make_train(config: Config, env=None):
         return encode(nets.encoder, params, obs, cfg.encoder_features, cfg.latent_scale)
 
     def rewards(enc_params, obs, a, c):
-        """Eq. 15 along episodes: obs ``[..., T + 1, obs]``, a/c ``[..., n]`` -> ``[..., T]``."""
+        """Eq. 15 along episodes: obs ``[..., T + 1, obs]``, a/c ``[..., n]`` -> rewards
+        ``[..., T]`` and the latents ``[..., T + 1, n]`` they came from."""
         lat = L(enc_params, obs)
-        return sags_reward(a[..., None, :], c[..., None, :], lat[..., :-1, :], lat[..., 1:, :],
-                           cfg.reward_scale, cfg.sigmoid_floor)
+        r = sags_reward(a[..., None, :], c[..., None, :], lat[..., :-1, :], lat[..., 1:, :],
+                        cfg.reward_scale, cfg.sigmoid_floor)
+        return r, lat
 
     def init(key: jax.Array) -> TrainState:
         kq, ke, key = jax.random.split(key, 3)
@@ -137,10 +139,11 @@ def make_train(config: Config, env=None):
         key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
         obs, a, c, actions, entropy = collect(ts.q_params, k_col)
         # Rewards with the encoder as it was before it sees this batch (Sec. III-E).
-        r = rewards(ts.enc_params, obs, a, c)
+        r, lat = rewards(ts.enc_params, obs, a, c)
         buffer = ts.buffer.insert(obs, a, c, actions, r)
         if cfg.relabel:
-            buffer = buffer.replace(reward=rewards(ts.enc_params, buffer.obs, buffer.a, buffer.c))
+            buffer = buffer.replace(
+                reward=rewards(ts.enc_params, buffer.obs, buffer.a, buffer.c)[0])
 
         carry = (ts.q_params, ts.target_params, ts.q_opt, ts.q_steps, buffer)
         carry, (q_loss, q_mean) = jax.lax.scan(q_update, carry,
@@ -160,7 +163,6 @@ def make_train(config: Config, env=None):
         (enc_params, enc_opt), enc_loss = jax.lax.scan(
             enc_update, (ts.enc_params, ts.enc_opt), (o[idx], o1[idx], aa[idx], cc[idx]))
 
-        lat = L(ts.enc_params, obs)
         dl = lat[:, 1:] - lat[:, :-1]
         metrics = {
             "log_q": log_q(a, c, lat[:, -1] - lat[:, 0]).mean(),
