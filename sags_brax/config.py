@@ -59,7 +59,7 @@ class Config:
     # --- soft Q-learning ---
     alpha: float = _f(0.25, "entropy temperature of soft Q-learning", lo=0.0, hi=100.0,
                       open_lo=True)
-    discount: float = _f(0.75, "discount factor", lo=0.0, hi=1.0, open_hi=True)
+    discount: float = _f(0.9, "discount factor", lo=0.0, hi=1.0, open_hi=True)
     lr: float = _f(1e-3, "Q-network learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
     weight_decay: float = _f(0.01, "AdamW weight decay (both networks)", lo=0.0, hi=1.0)
     batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
