@@ -16,7 +16,6 @@ import sys
 import time
 
 import jax
-import numpy as np
 
 from sags_brax import checkpoint
 from sags_brax.config import Config, ConfigError, from_dict
@@ -202,6 +201,3 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
         print(summary, file=sys.stderr)
     return agent
 
-
-def np_metrics(log: list[dict], key: str) -> np.ndarray:
-    return np.array([r[key] for r in log])

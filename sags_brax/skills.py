@@ -29,13 +29,9 @@ def sample_skills(key: jax.Array, batch: int, n: int, attention: str = "exp"):
     return a, c
 
 
-def skill_vector(a: jax.Array, c: jax.Array) -> jax.Array:
-    """``w = A * C``: what the policy sees, and what a user passes to ``rollout``."""
-    return a * c
-
-
 def split_skill(w: jax.Array):
-    """Inverse of ``skill_vector`` for L1-normalised attention: ``A = |w| / ||w||_1``,
+    """``(A, C)`` from a skill vector ``w = A * C`` (what the policy sees) for L1-normalised
+    attention: ``A = |w| / ||w||_1``,
     ``C = sign(w)`` (a zero entry counts as +1; its attention is 0 anyway)."""
     a = jnp.abs(w)
     a = a / jnp.maximum(jnp.sum(a, axis=-1, keepdims=True), 1e-12)
