@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from sags_brax.skills import log_q, sample_skills
@@ -69,7 +68,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol = EvalProtocol()) -> d
     cov_obs = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov)
     a2, c2 = sample_skills(k_lq_z, p.log_q_episodes, n, cfg.attention)
     lq_obs = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
-    lat = np.asarray(agent.encode(lq_obs[:, jnp.array([0, -1])]))
+    lat = np.asarray(agent.encode(lq_obs[:, [0, -1]]))  # L(s_0), L(s_T)
     lq = np.asarray(log_q(a2, c2, lat[:, 1] - lat[:, 0]))
     _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius, p.rule,
                                  k_tour_run)
