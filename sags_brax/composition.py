@@ -5,7 +5,8 @@ The paper's claims about its figures, turned into numbers:
 - Fig. 1 (n = 2): "the gradients of the two skills are orthogonal". ``gradient_angle``:
   at each point of a grid, the angle between the lines of ``grad L_0`` and ``grad L_1``
   (0 to 90 degrees; a skill's sign is arbitrary since ``C = +-1`` are both sampled), and
-  its mean. 90 = orthogonal.
+  its mean. 90 = orthogonal. ``skill_geometry`` adds the same over the interior only and
+  the angle between the two skills' mean gradient directions (``mean_directions``).
 - Fig. 2: "skills ... line up with the gradients". ``alignment_deg``: the angle between a
   one-hot skill's displacement (``w = +-e_i``) and ``+-`` the mean gradient direction of
   ``L_i``. 0 = along the gradient, 90 = chance.
@@ -83,6 +84,9 @@ def vector_angle_deg(u, v) -> np.ndarray:
 
 
 # -------------------------------------------------------------- gradient geometry
+INTERIOR = 0.7  # |x|, |y| <= this: the interior of the arena for gradient_angle_interior
+
+
 def gradient_angle(grads, min_norm: float = 1e-6) -> dict:
     """Angle between the two latent dimensions' gradients, ``grads [..., 2, 2]`` (points,
     skill, xy), for n = 2. Points where either gradient is below ``min_norm`` are left
@@ -293,10 +297,16 @@ def skill_geometry(agent, grid: int = 21, key=None, composition_kw=None) -> dict
     """Every measure of this module for one agent, as a JSON-ready dict."""
     key = jax.random.PRNGKey(0) if key is None else key
     k1, k2 = jax.random.split(key)
-    _, lat, grads = agent_gradients(agent, grid)
+    xy, lat, grads = agent_gradients(agent, grid)
     out = {"skills": agent.skills, "grid": grid}
     if agent.skills == 2:
         out["gradient_angle"] = gradient_angle(grads)
+        # Away from the walls, where the clipped dynamics leave one direction untried.
+        inner = np.max(np.abs(np.asarray(xy)), axis=-1) <= INTERIOR
+        out["gradient_angle_interior"] = gradient_angle(np.asarray(grads)[inner])
+        # The skills' overall directions: the line angle between their mean gradients.
+        d, _ = mean_directions(grads)
+        out["mean_direction_angle_deg"] = float(line_angle_deg(d[0], d[1]))
     if agent.skills >= 2:
         out["direction_similarity"] = direction_similarity(grads)
         fc = field_correlation(lat)

@@ -50,7 +50,9 @@ class Config:
     # --- encoder (J_L) ---
     encoder_features: str = _f("xy", "what the encoder sees: xy = position, obs = whole "
                                "observation", choices=("xy", "obs"))
-    lambda_l: float = _f(1.0, "weight of the L2 term on latent steps in J_L", lo=0.0, hi=1e6)
+    lambda_l: float | None = _f(None, "weight of the L2 term on latent steps in J_L; "
+                                "unset (null; --set lambda_l=auto): sqrt(8 / skills), i.e. "
+                                "1 at 8 skills and 2 at 2", lo=0.0, hi=1e6, kind=float)
     l2_penalty: str = _f("norm", "J_L's L2 term on latent steps: norm = ||dl||_2 (the paper), "
                          "squared = ||dl||_2^2", choices=("norm", "squared"))
     encoder_lr: float = _f(3e-6, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
@@ -105,6 +107,20 @@ class Config:
         return self.buffer_size // self.episode_length
 
     @property
+    def lambda_l_value(self) -> float:
+        """The lambda_L in use: ``lambda_l``, or when unset ``sqrt(8 / skills)``.
+
+        J_L's score gradient on one latent dimension scales with its attention, about
+        ``1 / n``; the L2 term's, ``lambda_L * |dl_i| / ||dl||_2``, with about
+        ``lambda_L / sqrt(n)``. ``lambda_L = sqrt(8 / n)`` keeps their ratio at its value
+        for 8 skills and lambda_L = 1, where the defaults were tuned. With lambda_L = 1
+        at 2 skills the latent kept growing and coverage and goal steps fell short (README,
+        "How the defaults were chosen", two skills)."""
+        if self.lambda_l is not None:
+            return float(self.lambda_l)
+        return math.sqrt(8.0 / self.skills)
+
+    @property
     def encoder_updates(self) -> int:
         return self.encoder_epochs * (self.num_envs * self.episode_length
                                       // self.encoder_batch_size)
@@ -123,7 +139,9 @@ class Config:
 
 def _check_field(f: dataclasses.Field, value: Any) -> None:
     name, meta = f.name, f.metadata
-    want = type(f.default)
+    want = meta.get("kind", type(f.default))
+    if value is None and f.default is None:
+        return  # an optional field left unset
     if want is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{name}: expected true or false, got {value!r}")
@@ -175,8 +193,10 @@ def parse_override(text: str) -> tuple[str, Any]:
     fields = {f.name: f for f in dataclasses.fields(Config)}
     if key not in fields:
         raise ConfigError(f"unknown config key {key!r}; allowed: {', '.join(sorted(fields))}")
-    want = type(fields[key].default)
+    want = fields[key].metadata.get("kind", type(fields[key].default))
     raw = raw.strip()
+    if fields[key].default is None and raw.lower() in ("none", "null", "auto"):
+        return key, None
     try:
         if want is bool:
             if raw.lower() not in ("true", "false", "1", "0", "yes", "no"):

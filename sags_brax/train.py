@@ -128,7 +128,7 @@ def make_train(config: Config, env=None):
         o, o1, a, c = batch
 
         def loss_fn(p):
-            return encoder_loss(L(p, o1), L(p, o), a, c, cfg.lambda_l, cfg.sigmoid_floor,
+            return encoder_loss(L(p, o1), L(p, o), a, c, cfg.lambda_l_value, cfg.sigmoid_floor,
                                 cfg.l2_penalty)
 
         loss, grads = jax.value_and_grad(loss_fn)(params)

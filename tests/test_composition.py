@@ -215,9 +215,39 @@ def test_hand_built_agent_composes_as_predicted(steering):
 def test_hand_built_agent_geometry(steering):
     geo = cp.skill_geometry(steering, grid=5)
     assert geo["gradient_angle"]["mean_deg"] == pytest.approx(90.0)
+    # grid 5 over [-1, 1]: the interior |x|, |y| <= 0.7 is the middle 3 x 3
+    assert geo["gradient_angle_interior"]["points"] == 9
+    assert geo["gradient_angle_interior"]["mean_deg"] == pytest.approx(90.0)
+    assert geo["mean_direction_angle_deg"] == pytest.approx(90.0)
     assert geo["alignment"]["mean_deg"] == pytest.approx(0.0, abs=1e-3)
     assert geo["direction_similarity"]["distinct_directions"] == 2
     assert geo["field_correlation_max"] == pytest.approx(0.0, abs=1e-6)
+
+
+class CurvedAgent(SteeringAgent):
+    """The steering policy with the encoder L = (x, y + x^2 / 2): grad L0 = (1, 0) and
+    grad L1 = (x, 1), at right angles on x = 0 and 45 degrees apart on x = +-1."""
+
+    def policy(self, q_params=None, enc_params=None):
+        pol = super().policy()
+        return Policy(pol.env, pol.table, pol.q_fn, lambda obs: jnp.stack(
+            [obs[..., 0], obs[..., 1] + 0.5 * obs[..., 0] ** 2], axis=-1))
+
+
+def test_gradient_angles_of_a_curved_field():
+    """By hand, grid 5 (x in -1, -0.5, 0, 0.5, 1): pointwise angles atan(1 / |x|) =
+    45, 63.43, 90, 63.43, 45 -> mean 61.37; the interior |x|, |y| <= 0.7 keeps
+    x in -0.5, 0, 0.5 -> 72.29; the mean directions (1, 0) and (0, 1) -> 90."""
+    from sags_brax.config import Config
+
+    geo = cp.skill_geometry(CurvedAgent(Config(skills=2, hidden_layers=1, hidden_size=8),
+                                        {}, {}), grid=5)
+    a = np.degrees(np.arctan(2.0))
+    assert geo["gradient_angle"]["mean_deg"] == pytest.approx((90 + 2 * 45 + 2 * a) / 5,
+                                                              abs=1e-3)
+    assert geo["gradient_angle_interior"]["mean_deg"] == pytest.approx((90 + 2 * a) / 3,
+                                                                       abs=1e-3)
+    assert geo["mean_direction_angle_deg"] == pytest.approx(90.0, abs=1e-3)
 
 
 def test_untrained_agent_wrappers_run():

@@ -20,6 +20,8 @@ from sags_brax.config import Config, ConfigError, author_config, from_dict, pars
     (dict(relabel=1), r"relabel: expected true or false, got 1"),
     (dict(alpha=float("nan")), r"alpha: expected a finite number, got nan"),
     (dict(buffer_size=100), r"buffer_size: 100 is smaller than one iteration"),
+    (dict(lambda_l=-0.5), r"lambda_l: -0.5 is out of range; allowed: \[0.0, 1000000.0\]"),
+    (dict(lambda_l="2"), r"lambda_l: expected a number, got '2'"),
 ])
 def test_bad_values_are_named(changes, message):
     with pytest.raises(ConfigError, match=message):
@@ -45,3 +47,19 @@ def test_unknown_keys_and_overrides():
     with pytest.raises(ConfigError, match="expects key=value"):
         parse_override("skills")
     assert set(Config.help()) == set(Config().to_dict())
+
+
+def test_lambda_l_unset_scales_with_skills():
+    """Unset lambda_L is sqrt(8 / n): 1 at 8 skills, 2 at 2, 0.5 at 32; a set value wins
+    and survives a round trip and a change of skills."""
+    assert Config().lambda_l is None
+    assert [Config(skills=n).lambda_l_value for n in (8, 2, 32)] == [1.0, 2.0, 0.5]
+    set_ = Config(skills=2, lambda_l=0.3)
+    assert set_.lambda_l_value == 0.3 and set_.replace(skills=8).lambda_l_value == 0.3
+    assert Config().replace(skills=2).lambda_l_value == 2.0
+    assert from_dict(json.loads(json.dumps(Config(skills=2).to_dict()))).lambda_l_value == 2.0
+    assert author_config().lambda_l_value == 1.0
+    assert parse_override("lambda_l=auto") == ("lambda_l", None)
+    assert parse_override("lambda_l=1.5") == ("lambda_l", 1.5)
+    with pytest.raises(ConfigError, match=r"lambda_l: expected float, got 'big'"):
+        parse_override("lambda_l=big")

@@ -311,6 +311,9 @@ def _row(rec: dict, n: int) -> dict:
            "waypoint_done": e["waypoint_done"]}
     if "gradient_angle" in g:
         row["grad_angle"] = g["gradient_angle"]["mean_deg"]
+    if "gradient_angle_interior" in g:
+        row["grad_angle_in"] = g["gradient_angle_interior"]["mean_deg"]
+        row["grad_dir_angle"] = g["mean_direction_angle_deg"]
     if "direction_similarity" in g and n > 2:
         ds = g["direction_similarity"]
         row.update(max_cos=ds["max_abs_cos"], min_angle=ds["min_line_angle_deg"],
@@ -329,7 +332,9 @@ COLUMNS = {  # key: (header, format)
     "log_q": ("log q", "{:.3f}"), "coverage": ("coverage", "{:.2f}"),
     "goal_hit": ("goal hit", "{:.2f}"), "goal_end": ("goal end", "{:.2f}"),
     "goal_steps": ("goal steps", "{:.0f}"), "waypoint_done": ("waypoints", "{:.2f}"),
-    "grad_angle": ("grad angle (°)", "{:.1f}"), "max_cos": ("max \\|cos\\|", "{:.3f}"),
+    "grad_angle": ("grad angle (°)", "{:.1f}"),
+    "grad_angle_in": ("grad angle, interior (°)", "{:.1f}"),
+    "grad_dir_angle": ("mean directions (°)", "{:.1f}"), "max_cos": ("max \\|cos\\|", "{:.3f}"),
     "min_angle": ("min angle (°)", "{:.1f}"), "dups": (f"pairs < {DUP_DEG:g}°", "{:.0f}"),
     "distinct": ("distinct dirs", "{:.0f}"), "field_corr": ("max field \\|corr\\|", "{:.2f}"),
     "align": ("skill vs grad (°)", "{:.1f}"), "comp_mono": ("comp. monotone", "{:.2f}"),
@@ -438,11 +443,17 @@ def claims(res: dict) -> list[dict]:
             f"converged if |change| < {PLATEAU} in every seed")
     if has2:
         ang = _vals(res, 2, lambda r: r["geometry"]["gradient_angle"]["mean_deg"])
+        ang_in = _vals(res, 2, lambda r: r["geometry"].get(
+            "gradient_angle_interior", {}).get("mean_deg", float("nan")))
+        ang_dir = _vals(res, 2, lambda r: r["geometry"].get("mean_direction_angle_deg",
+                                                           float("nan")))
         m = np.mean(ang) if ang else float("nan")
         add("Fig. 1", "n = 2: the gradients of the two skills are orthogonal",
             f"mean angle between the lines of grad L0 and grad L1 over a 21 x 21 grid "
             f"{_ms(ang, '{:.1f}')}°; untrained "
-            f"{_untrained(res, 2, lambda u: u['geometry']['gradient_angle']['mean_deg'], ONE)}°",
+            f"{_untrained(res, 2, lambda u: u['geometry']['gradient_angle']['mean_deg'], ONE)}°"
+            f"; in the interior (|x|, |y| <= 0.7) {_ms(ang_in, '{:.1f}')}°; between the "
+            f"two skills' mean gradient directions {_ms(ang_dir, '{:.1f}')}°",
             _grade(m >= ORTHOGONAL_DEG[0], m >= ORTHOGONAL_DEG[1]),
             f"supported if the mean >= {ORTHOGONAL_DEG[0]:g}°, partly if >= "
             f"{ORTHOGONAL_DEG[1]:g}° (90° = orthogonal)")
