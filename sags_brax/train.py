@@ -139,11 +139,15 @@ def make_train(config: Config, env=None):
         key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
         obs, a, c, actions, entropy = collect(ts.q_params, k_col)
         # Rewards with the encoder as it was before it sees this batch (Sec. III-E).
-        r, lat = rewards(ts.enc_params, obs, a, c)
-        buffer = ts.buffer.insert(obs, a, c, actions, r)
-        if cfg.relabel:
-            buffer = buffer.replace(
-                reward=rewards(ts.enc_params, buffer.obs, buffer.a, buffer.c)[0])
+        if cfg.relabel:  # one pass over the whole buffer, the new episodes included
+            buffer = ts.buffer.insert(obs, a, c, actions, jnp.zeros((E, T)))
+            r_all, lat_all = rewards(ts.enc_params, buffer.obs, buffer.a, buffer.c)
+            buffer = buffer.replace(reward=r_all)
+            new = (ts.buffer.ptr + jnp.arange(E)) % buffer.capacity
+            r, lat = r_all[new], lat_all[new]
+        else:
+            r, lat = rewards(ts.enc_params, obs, a, c)
+            buffer = ts.buffer.insert(obs, a, c, actions, r)
 
         carry = (ts.q_params, ts.target_params, ts.q_opt, ts.q_steps, buffer)
         carry, (q_loss, q_mean) = jax.lax.scan(q_update, carry,
