@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 
@@ -10,96 +9,116 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sags_brax import envs
 from sags_brax.config import Config, ConfigError, from_dict
-from sags_brax.planning import ATTENTION_RULES, check_points, make_policy
+from sags_brax.errors import InputError
+from sags_brax.planning import ATTENTION_RULES, make_policy
 from sags_brax.train import make_env, make_networks
 
 
-class RunError(ValueError):
+class RunError(InputError):
     """A run directory is missing, incomplete or of another version."""
 
 
 class Agent:
-    """Encoder + soft-Q policy, with the env they were trained on.
+    """Encoder + policy, with the env they were trained on (``agent.env.spec`` says what
+    the features, positions and goals are).
 
-    ``encode(obs)``: latents ``L(s)``; ``rollout(w, steps, key, alpha, start)``:
-    observations ``[steps + 1, obs_size]`` under the fixed skill ``w = A * C``;
-    ``reach(goal_xy, ...)`` and ``follow(waypoints_xy, ...)``: closed-loop planning, each
-    returning ``(observations, arrived)``.
+    ``encode(features)``: latents ``L(s)``; ``rollout(w, steps, key, alpha, start)``: the
+    records of one rollout under the fixed skill ``w = A * C`` (a dict of arrays ``obs``,
+    ``feat``, ``pos``, ``qpos``, each ``[steps + 1, ...]``); ``reach(goal, ...)`` and
+    ``follow(waypoints, ...)``: closed-loop planning to points of the position plane, each
+    returning ``(records, arrived)``.
     """
 
-    def __init__(self, config: Config, q_params, enc_params, env=None):
+    def __init__(self, config: Config, policy_params, enc_params, env=None):
         self.config = config
         self.env = env if env is not None else make_env(config)
         self.nets = make_networks(config, self.env)
-        self.table = envs.action_table(self.env)
-        self.q_params, self.enc_params = q_params, enc_params
+        self.policy_params, self.enc_params = policy_params, enc_params
 
     @property
     def skills(self) -> int:
         return self.config.skills
 
-    def policy(self, q_params=None, enc_params=None):
-        return make_policy(self.env, self.table, self.nets,
-                           self.q_params if q_params is None else q_params,
+    @property
+    def spec(self):
+        return self.env.spec
+
+    def policy(self, policy_params=None, enc_params=None):
+        return make_policy(self.env, self.nets,
+                           self.policy_params if policy_params is None else policy_params,
                            self.enc_params if enc_params is None else enc_params, self.config)
 
-    # -- jitted kernels: parameters are arguments, so one compile serves any params --
-    @functools.cached_property
-    def _encode(self):
-        return jax.jit(lambda ep, obs: self.policy(self.q_params, ep).latent_fn(obs))
-
-    def encode(self, obs) -> jax.Array:
-        """``L(s)`` for observations ``[..., obs_size]``: ``[..., skills]``."""
-        return self._encode(self.enc_params, jnp.asarray(obs, jnp.float32))
-
-    def _start(self, start):
-        if start is None:
-            return jnp.zeros(3, jnp.float32)
-        s = np.asarray(start, np.float32).reshape(-1)
-        if s.shape[0] == 2:
-            s = np.concatenate([s, [0.0]])
-        if s.shape[0] != 3:
-            raise ValueError(f"start must be x,y or x,y,heading, got {start!r}")
-        check_points(s[:2], "start")
-        return jnp.asarray(s)
-
-    def rollout(self, w, steps: int = 200, key=None, alpha: float = 0.01, start=None):
-        """Act under skill ``w = A * C`` (shape ``[skills]``) for ``steps`` steps from
-        ``start`` (pose ``x, y[, heading]``; default the origin, heading 0). Returns the
-        observations, ``[steps + 1, obs_size]``. ``alpha = 0`` acts greedily."""
-        w = jnp.asarray(w, jnp.float32).reshape(-1)
-        if w.shape[0] != self.skills:
-            raise ValueError(f"skill w has {w.shape[0]} entries; this agent has "
-                             f"{self.skills} skills")
-        from sags_brax import batched  # the jitted kernels shared by agents of one structure
-
-        return batched.rollouts(self, w[None], int(steps), float(alpha), key,
-                                self._start(start))[0]
-
-    def follow(self, waypoints_xy, max_steps: int = 400, radius: float = 0.05, key=None,
-               alpha: float = 0.01, rule: str = "direction", start=None):
-        """Plan closed loop through ``waypoints_xy`` (``[k, 2]``). Returns
-        ``(observations [max_steps + 1, obs_size], arrived)``, arrived = every waypoint
-        reached in order within ``radius``."""
-        if rule not in ATTENTION_RULES:
-            raise ValueError(f"unknown attention rule {rule!r}; allowed: "
-                             f"{', '.join(ATTENTION_RULES)}")
-        wps = check_points(waypoints_xy, "waypoint")
+    def encode(self, features) -> jax.Array:
+        """``L(s)`` for features ``[..., feature_size]`` (``env.spec.features``; for
+        Amoeba's default ``xy``: x, y): ``[..., skills]``."""
         from sags_brax import batched
 
-        obs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
-                                     float(radius), rule, key, self._start(start))
-        return obs[0], bool(np.all(reached[0] >= 0))
+        f = jnp.asarray(features, jnp.float32)
+        if f.shape[-1:] != (self.spec.feature_size,):
+            raise InputError(f"features must end in {self.spec.feature_size} entries "
+                             f"({', '.join(self.spec.feature_names)}), got shape {f.shape}")
+        return batched.kernels(self).encode(self.enc_params, f)
 
-    def reach(self, goal_xy, max_steps: int = 400, radius: float = 0.05, key=None,
+    def rollout(self, w, steps: int = 200, key=None, alpha: float = 0.01, start=None) -> dict:
+        """Act under skill ``w = A * C`` (shape ``[skills]``) for ``steps`` steps from
+        ``start`` (``env.spec.start_names``, e.g. x, y[, heading]; default the origin).
+        Returns the records, each ``[steps + 1, ...]``. ``alpha = 0`` acts greedily."""
+        w = jnp.asarray(w, jnp.float32).reshape(-1)
+        if w.shape[0] != self.skills:
+            raise InputError(f"skill w has {w.shape[0]} entries; this agent has "
+                             f"{self.skills} skills")
+        check_run_args(steps=steps, alpha=alpha)
+        from sags_brax import batched  # the jitted kernels shared by agents of one structure
+
+        recs = batched.rollouts(self, w[None], int(steps), float(alpha), key, start)
+        return {k: v[0] for k, v in recs.items()}
+
+    def follow(self, waypoints, max_steps: int = 400, radius: float | None = None, key=None,
+               alpha: float = 0.01, rule: str = "direction", start=None):
+        """Plan closed loop through ``waypoints`` (``[k, P]`` points of the position plane).
+        Returns ``(records, arrived)``, arrived = every waypoint reached in order within
+        ``radius`` (default the env's eval radius)."""
+        if rule not in ATTENTION_RULES:
+            raise InputError(f"unknown attention rule {rule!r}; allowed: "
+                             f"{', '.join(ATTENTION_RULES)}")
+        radius = self.spec.protocol.radius if radius is None else radius
+        check_run_args(steps=max_steps, alpha=alpha, radius=radius)
+        if not self.spec.can_plan:
+            raise InputError(f"{self.spec.name} with features {self.spec.feature!r} cannot "
+                             "plan to goals: its features do not hold the position")
+        wps = self.spec.check_points(waypoints, "waypoint")
+        from sags_brax import batched
+
+        recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
+                                      float(radius), rule, key, start)
+        return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
+
+    def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,
               alpha: float = 0.01, rule: str = "direction", start=None):
-        """Plan closed loop to ``goal_xy``; ``(observations, arrived)``."""
-        goal = check_points(goal_xy, "goal")
-        if goal.shape[0] != 1:
-            raise ValueError(f"a goal is one x,y pair, got {goal.shape[0]}")
-        return self.follow(goal, max_steps, radius, key, alpha, rule, start)
+        """Plan closed loop to ``goal`` (a point of the position plane); ``(records,
+        arrived)``."""
+        g = self.spec.check_points(goal, "goal")
+        if g.shape[0] != 1:
+            raise InputError(f"a goal is one point, got {g.shape[0]}")
+        return self.follow(g, max_steps, radius, key, alpha, rule, start)
+
+
+def check_run_args(steps=None, alpha=None, radius=None) -> None:
+    """A rollout length >= 1, an acting temperature finite and >= 0, an arrival radius
+    finite and > 0; else a one-line ``InputError``."""
+    import math
+
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
+                              or steps < 1):
+        raise InputError(f"steps must be a whole number >= 1, got {steps!r}")
+    if alpha is not None and not (isinstance(alpha, (int, float)) and math.isfinite(alpha)
+                                  and alpha >= 0):
+        raise InputError(f"alpha (acting temperature) must be a finite number >= 0, got "
+                         f"{alpha!r}")
+    if radius is not None and not (isinstance(radius, (int, float)) and math.isfinite(radius)
+                                   and radius > 0):
+        raise InputError(f"radius must be a finite number > 0, got {radius!r}")
 
 
 def load(run_dir: str) -> Agent:
@@ -119,5 +138,5 @@ def load(run_dir: str) -> Agent:
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None:
         raise RunError(f"{run_dir!r} has no checkpoint yet (is the run still starting?)")
-    q_params, enc_params = restore_params(ckpt, config)
-    return Agent(config, q_params, enc_params)
+    policy_params, enc_params = restore_params(ckpt, config)
+    return Agent(config, policy_params, enc_params)

@@ -3,8 +3,10 @@
 Figures and metrics need many rollouts at once (64 random skills, 11 interpolation steps
 for each of many skill pairs, a grid of encoder gradients). Each kernel here is one
 ``jax.jit`` of a ``jax.vmap`` over the batch, with the agent's parameters as arguments:
-it compiles once per batch shape and static option (steps, alpha, rule), then runs at
-device speed. Kernels are shared by all agents of the same structure (config but for
+it compiles once per batch shape and static option (steps, rule; the temperature, the
+radius and the random-action flag are arguments), then runs at device speed. Rollouts return records (``sags_brax.planning``): dicts of numpy arrays
+``obs``, ``feat`` (the encoder's features), ``pos`` (the position plane of
+``env.spec``) and, for envs that can be filmed, ``qpos``, each ``[B, steps + 1, ...]``. Kernels are shared by all agents of the same structure (config but for
 seed and iterations, env class and options), so a second seed's
 agent compiles nothing new.
 """
@@ -17,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sags_brax.errors import InputError
 from sags_brax.planning import follow_waypoints, skill_rollout
 
 _CACHE: dict = {}
@@ -25,32 +28,36 @@ _CACHE_SIZE = 8
 
 class _Kernels:
     """The jitted kernels for every agent of one structure. ``ref`` is the first such
-    agent: only its env, networks and action table are used (through ``policy``); the
-    parameters always come in as arguments."""
+    agent: only its env and networks are used (through ``policy``); the parameters always
+    come in as arguments."""
 
     def __init__(self, ref):
         self.ref = ref
 
-        def pol(qp, ep):
-            return ref.policy(qp, ep)
+        def pol(pp, ep):
+            return ref.policy(pp, ep)
 
-        @functools.partial(jax.jit, static_argnames=("steps", "alpha"))
-        def rollouts(qp, ep, w, keys, starts, steps, alpha):
-            p = pol(qp, ep)
-            return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s))(
+        @functools.partial(jax.jit, static_argnames=("steps",))
+        def rollouts(pp, ep, w, keys, starts, alpha, random, steps):
+            p = pol(pp, ep)
+            return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s, random))(
                 w, keys, starts)
 
-        @functools.partial(jax.jit, static_argnames=("max_steps", "alpha", "rule"))
-        def plans(qp, ep, wps, keys, starts, radius, max_steps, alpha, rule):
-            p = pol(qp, ep)
+        @functools.partial(jax.jit, static_argnames=("max_steps", "rule"))
+        def plans(pp, ep, wps, keys, starts, radius, alpha, random, max_steps, rule):
+            p = pol(pp, ep)
             return jax.vmap(lambda g, k, s: follow_waypoints(p, g, max_steps, radius, k, alpha,
-                                                             rule, s))(wps, keys, starts)
+                                                             rule, s, random))(wps, keys, starts)
 
         @jax.jit
-        def field(qp, ep, pts):
-            return latent_gradients(pol(qp, ep).latent_fn, pts, ref.env.observation_size)
+        def field(pp, ep, pts):
+            return latent_gradients(pol(pp, ep).latent_fn, pts, field_base(ref.env.spec))
 
-        self.rollouts, self.plans, self.field = rollouts, plans, field
+        @jax.jit
+        def encode(ep, feat):
+            return pol(None, ep).latent_fn(feat)
+
+        self.rollouts, self.plans, self.field, self.encode = rollouts, plans, field, encode
 
 
 def _structure(agent):
@@ -78,58 +85,81 @@ def kernels(agent) -> _Kernels:
     return k
 
 
-def _starts(start, batch: int) -> jnp.ndarray:
+def _starts(agent, start, batch: int) -> jnp.ndarray:
+    """Starts ``[batch, start_size]`` for ``env.reset_at``: the spec's default (zeros: the
+    origin, heading 0) or ``start``, one for all or one per rollout; a start of only the
+    position entries is padded with zeros."""
+    spec = agent.env.spec
+    size = spec.start_size
     if start is None:
-        return jnp.zeros((batch, 3), jnp.float32)
+        return jnp.zeros((batch, size), jnp.float32)
     s = np.asarray(start, np.float32)
     if s.ndim == 1:
         s = np.broadcast_to(s, (batch, s.shape[0]))
-    if s.shape[-1] == 2:
-        s = np.concatenate([s, np.zeros((batch, 1), np.float32)], axis=-1)
-    if s.shape != (batch, 3):
-        raise ValueError(f"start must be x,y[,heading] or one per rollout, got shape {s.shape}")
+    if s.ndim == 2 and s.shape[-1] == spec.position_size < size:
+        s = np.concatenate([s, np.zeros((batch, size - s.shape[-1]), np.float32)], axis=-1)
+    if s.shape != (batch, size):
+        raise InputError(f"start must be {','.join(spec.start_names)} (or one per rollout), "
+                         f"got shape {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise InputError(f"start must be finite numbers, got {s.tolist()}")
+    spec.check_points(s[:, :spec.position_size], "start")
     return jnp.asarray(s)
 
 
-def rollouts(agent, w, steps: int, alpha: float, key=None, start=None) -> np.ndarray:
+def _host(tree) -> dict:
+    return {k: np.asarray(v) for k, v in jax.device_get(tree).items()}
+
+
+def rollouts(agent, w, steps: int, alpha: float, key=None, start=None,
+             random: bool = False) -> dict:
     """Roll out each skill of ``w`` ``[B, skills]`` for ``steps`` steps at temperature
-    ``alpha`` (0: greedy) from ``start`` (default the origin, heading 0). Returns the
-    observations as numpy, ``[B, steps + 1, obs_size]``."""
+    ``alpha`` (0: greedy) from ``start`` (default the spec's: the origin). Returns the
+    records as numpy, each ``[B, steps + 1, ...]``. ``random``: uniformly random actions
+    instead (``w`` then only sets the batch size)."""
     w = jnp.asarray(w, jnp.float32)
     if w.ndim != 2 or w.shape[1] != agent.skills:
-        raise ValueError(f"w must be [batch, {agent.skills}], got shape {tuple(w.shape)}")
+        raise InputError(f"w must be [batch, {agent.skills}], got shape {tuple(w.shape)}")
     b = w.shape[0]
     key = jax.random.PRNGKey(0) if key is None else key
-    out = kernels(agent).rollouts(agent.q_params, agent.enc_params, w, jax.random.split(key, b),
-                                  _starts(start, b), steps=int(steps), alpha=float(alpha))
-    return np.asarray(jax.device_get(out))
+    out = kernels(agent).rollouts(agent.policy_params, agent.enc_params, w,
+                                  jax.random.split(key, b), _starts(agent, start, b),
+                                  jnp.float32(alpha), jnp.bool_(random), steps=int(steps))
+    return _host(out)
 
 
 def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float = 0.05,
-          rule: str = "direction", key=None, start=None):
-    """Closed-loop planning for each tour of ``waypoints`` ``[B, k, 2]`` (a goal: k = 1).
-    Returns numpy ``(obs [B, max_steps + 1, obs_size], reached [B, k])``, reached = the
-    first-arrival step of each waypoint or -1."""
+          rule: str = "direction", key=None, start=None, random: bool = False):
+    """Closed-loop planning for each tour of ``waypoints`` ``[B, k, P]`` (a goal: k = 1).
+    Returns numpy ``(records, reached [B, k])``, reached = the first-arrival step of each
+    waypoint or -1. ``random``: uniformly random actions instead (the chance level)."""
     wps = jnp.asarray(waypoints, jnp.float32)
-    if wps.ndim != 3 or wps.shape[-1] != 2:
-        raise ValueError(f"waypoints must be [batch, k, 2], got shape {tuple(wps.shape)}")
+    p = agent.env.spec.position_size
+    if wps.ndim != 3 or wps.shape[-1] != p:
+        raise InputError(f"waypoints must be [batch, k, {p}], got shape {tuple(wps.shape)}")
     b = wps.shape[0]
     key = jax.random.PRNGKey(0) if key is None else key
-    obs, reached = kernels(agent).plans(agent.q_params, agent.enc_params, wps,
-                                        jax.random.split(key, b), _starts(start, b),
-                                        float(radius), max_steps=int(max_steps),
-                                        alpha=float(alpha), rule=rule)
-    return np.asarray(jax.device_get(obs)), np.asarray(jax.device_get(reached))
+    recs, reached = kernels(agent).plans(agent.policy_params, agent.enc_params, wps,
+                                         jax.random.split(key, b), _starts(agent, start, b),
+                                         jnp.float32(radius), jnp.float32(alpha),
+                                         jnp.bool_(random), max_steps=int(max_steps), rule=rule)
+    return _host(recs), np.asarray(jax.device_get(reached))
 
 
-def latent_gradients(latent_fn, xy, obs_size: int):
-    """``L`` and its gradient with respect to (x, y) at points ``xy`` ``[P, 2]``, on the
-    observations ``[x, y, 1, 0, 0, ...]`` (heading 0). ``latent_fn`` maps one observation
-    ``[obs_size]`` to ``[n]``. Returns ``(latents [P, n], grads [P, n, 2])``."""
-    base = jnp.zeros((obs_size,), jnp.float32)
-    if obs_size > 2:
+def field_base(spec) -> jnp.ndarray:
+    """The features a latent field is drawn on, with x, y then set per point: zeros (at
+    rest), with ``cos th = 1`` (heading 0) for the arena bodies' ``obs`` features."""
+    base = jnp.zeros((spec.feature_size,), jnp.float32)
+    if spec.feature_names[2:3] == ("cos th",):
         base = base.at[2].set(1.0)
+    return base
 
+
+def latent_gradients(latent_fn, xy, base):
+    """``L`` and its gradient with respect to the first two features (x, y) at points
+    ``xy`` ``[P, 2]``, on the features ``base`` with x, y set (``field_base``).
+    ``latent_fn`` maps one feature vector to ``[n]``. Returns
+    ``(latents [P, n], grads [P, n, 2])``."""
     def f(p):
         return latent_fn(base.at[:2].set(p))
 
@@ -144,12 +174,25 @@ def _grid(grid: int, lim: float) -> np.ndarray:
     return np.stack([gx, gy], axis=-1)
 
 
-def latent_field(agent, grid: int = 41, lim: float = 1.0):
-    """The encoder over a ``grid x grid`` lattice of [-lim, lim]^2. Returns numpy
-    ``(xy [G, G, 2], latents [G, G, n], grads [G, G, n, 2])`` with ``xy[r, c] =
-    (xs[c], xs[r])`` (row = y), ready for ``imshow(origin="lower")``."""
-    xy = _grid(int(grid), float(lim))
-    lat, jac = kernels(agent).field(agent.q_params, agent.enc_params,
+def extent(spec) -> float:
+    """Half the side of the square a field or figure shows: the arena's (bounded envs) or
+    twice the farthest goal distance (unbounded)."""
+    if spec.bounds is not None:
+        return float(max(max(abs(v) for v in b) for b in spec.bounds))
+    return 2.0 * float(spec.protocol.goal_distance[1]) if spec.protocol.goal_distance else 10.0
+
+
+def latent_field(agent, grid: int = 41, lim: float | None = None):
+    """The encoder over a ``grid x grid`` lattice of [-lim, lim]^2 of the first two
+    features (default ``lim``: ``extent(spec)``). Returns numpy ``(xy [G, G, 2], latents
+    [G, G, n], grads [G, G, n, 2])`` with ``xy[r, c] = (xs[c], xs[r])`` (row = y), ready for
+    ``imshow(origin="lower")``."""
+    spec = agent.env.spec
+    if spec.goal_dims != (0, 1):
+        raise InputError(f"a latent field is drawn over a 2-D position; {spec.name} with "
+                         f"features {spec.feature!r} has none")
+    xy = _grid(int(grid), extent(spec) if lim is None else float(lim))
+    lat, jac = kernels(agent).field(agent.policy_params, agent.enc_params,
                                     jnp.asarray(xy.reshape(-1, 2)))
     g = int(grid)
     lat, jac = np.asarray(lat), np.asarray(jac)

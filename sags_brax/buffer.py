@@ -4,32 +4,55 @@ Written here rather than taken from ``brax.training.replay_buffers``: SAGS relab
 stored reward with the current encoder each iteration, which needs the whole buffer as
 arrays of episodes (``L`` is computed once per stored state, T + 1 per episode, instead of
 twice per transition), while Brax's queues flatten transitions and only expose sampling.
+
+Each episode keeps the policy's observations and the encoder's features (``env.spec``'s
+``features``: for the suite they come from the physics state, not the observation), the
+skill ``(A, C)``, the actions (indices into an action table, or continuous vectors) and
+the SAGS rewards.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 
+class Batch(NamedTuple):
+    """Transitions ``s_t -> s_{t+1}`` under skill ``(a, c)``."""
+
+    obs: jax.Array
+    next_obs: jax.Array
+    feat: jax.Array
+    next_feat: jax.Array
+    a: jax.Array
+    c: jax.Array
+    action: jax.Array
+    reward: jax.Array
+
+
 @struct.dataclass
 class EpisodeBuffer:
     obs: jax.Array      # [capacity, T + 1, obs_size]
+    feat: jax.Array     # [capacity, T + 1, feature_size]
     a: jax.Array        # [capacity, n] attention
     c: jax.Array        # [capacity, n] conditions
-    action: jax.Array   # [capacity, T] int32 action indices
+    action: jax.Array   # [capacity, T, *action_shape] (int32 indices or float vectors)
     reward: jax.Array   # [capacity, T] SAGS reward (stored at collection or relabelled)
     size: jax.Array     # int32: episodes filled
     ptr: jax.Array      # int32: next slot to write
 
     @staticmethod
-    def create(capacity: int, steps: int, obs_size: int, n: int) -> EpisodeBuffer:
+    def create(capacity: int, steps: int, obs_size: int, feature_size: int, n: int,
+               action_shape: tuple[int, ...] = (), action_dtype=jnp.int32) -> EpisodeBuffer:
         return EpisodeBuffer(
             obs=jnp.zeros((capacity, steps + 1, obs_size), jnp.float32),
+            feat=jnp.zeros((capacity, steps + 1, feature_size), jnp.float32),
             a=jnp.zeros((capacity, n), jnp.float32),
             c=jnp.zeros((capacity, n), jnp.float32),
-            action=jnp.zeros((capacity, steps), jnp.int32),
+            action=jnp.zeros((capacity, steps) + tuple(action_shape), action_dtype),
             reward=jnp.zeros((capacity, steps), jnp.float32),
             size=jnp.zeros((), jnp.int32),
             ptr=jnp.zeros((), jnp.int32),
@@ -39,12 +62,17 @@ class EpisodeBuffer:
     def capacity(self) -> int:
         return self.obs.shape[0]
 
-    def insert(self, obs, a, c, action, reward) -> EpisodeBuffer:
+    def slots(self, k: int) -> jax.Array:
+        """The ``k`` slots the next ``insert`` of ``k`` episodes writes."""
+        return (self.ptr + jnp.arange(k)) % self.capacity
+
+    def insert(self, obs, feat, a, c, action, reward) -> EpisodeBuffer:
         """Write a batch of episodes at the ring pointer, overwriting the oldest."""
         k = obs.shape[0]
-        idx = (self.ptr + jnp.arange(k)) % self.capacity
+        idx = self.slots(k)
         return self.replace(
             obs=self.obs.at[idx].set(obs),
+            feat=self.feat.at[idx].set(feat),
             a=self.a.at[idx].set(a),
             c=self.c.at[idx].set(c),
             action=self.action.at[idx].set(action),
@@ -61,11 +89,11 @@ class EpisodeBuffer:
         t = jax.random.randint(kt, shape, 0, self.action.shape[1])
         return e, t
 
-    def gather(self, e: jax.Array, t: jax.Array):
-        """Transitions at indices ``(e, t)``: ``(obs_t, obs_t1, a, c, action, reward)``."""
-        return (self.obs[e, t], self.obs[e, t + 1], self.a[e], self.c[e],
-                self.action[e, t], self.reward[e, t])
+    def gather(self, e: jax.Array, t: jax.Array) -> Batch:
+        """The transitions at indices ``(e, t)``."""
+        return Batch(self.obs[e, t], self.obs[e, t + 1], self.feat[e, t], self.feat[e, t + 1],
+                     self.a[e], self.c[e], self.action[e, t], self.reward[e, t])
 
-    def sample(self, key: jax.Array, batch: int):
+    def sample(self, key: jax.Array, batch: int) -> Batch:
         """``batch`` uniform transitions (see ``gather``)."""
         return self.gather(*self.sample_indices(key, (batch,)))

@@ -15,10 +15,14 @@ import re
 
 from flax import serialization
 
-MAGIC = b"SAGSCKPT1\n"
+from sags_brax.errors import InputError
+
+# Format 2: the learner's state under ``agent`` and the encoder's features in the buffer.
+MAGIC = b"SAGSCKPT2\n"
+OLD_MAGICS = (b"SAGSCKPT1\n",)
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint is missing, truncated, corrupt or does not fit the config."""
 
 
@@ -69,6 +73,9 @@ def read_payload(path: str) -> bytes:
     except OSError as e:
         raise CheckpointError(f"cannot read checkpoint {path!r}: {e.strerror}") from None
     head = len(MAGIC) + 65
+    if data.startswith(OLD_MAGICS):
+        raise CheckpointError(f"checkpoint {path!r} was written by an older sags_brax "
+                              "(checkpoint format 1); retrain the run with this version")
     if not data.startswith(MAGIC) or len(data) < head:
         raise CheckpointError(f"checkpoint {path!r} is not a sags_brax checkpoint or is "
                               "truncated")
@@ -103,13 +110,17 @@ def restore(path: str, template):
 
 
 def restore_params(path: str, config):
-    """``(q_params, enc_params)`` from a checkpoint, for inference."""
+    """``(policy_params, enc_params)`` from a checkpoint, for inference."""
     import jax
 
     from sags_brax.train import make_train
 
-    init, _ = make_train(config)
+    from sags_brax.agents import make_learner
+    from sags_brax.train import make_env
+
+    env = make_env(config)
+    init, _ = make_train(config, env)
     template = jax.eval_shape(init, jax.random.PRNGKey(0))
     template = jax.tree.map(lambda s: jax.numpy.zeros(s.shape, s.dtype), template)
     state = restore(path, template)
-    return state.q_params, state.enc_params
+    return make_learner(config, env).policy_params(state.agent), state.enc_params

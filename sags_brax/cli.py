@@ -1,7 +1,8 @@
 """``sags-brax``: train, eval, plan (and render, figures, reproduce) from the shell.
 
-Every error a user can cause is printed as one line, ``sags-brax: error: ...``, with a
-non-zero exit; no traceback.
+Every error a user can cause (an ``InputError``, see ``sags_brax.errors``) is printed as
+one line, ``sags-brax: error: ...``, with exit code 2 and no traceback; anything else is a
+bug and surfaces with its traceback.
 """
 
 from __future__ import annotations
@@ -9,33 +10,60 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
 
+from sags_brax.errors import InputError
+
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
+# train flags that choose the config: a resumed run keeps the config saved in its directory
+CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
+                ("skills", "--skills"), ("seed", "--seed"))
 
 
-class UsageError(ValueError):
-    pass
+class UsageError(InputError):
+    """A command-line argument has a bad value; the message names it and what is allowed."""
 
 
-def parse_xy(text: str, what: str = "goal"):
+def check_count(flag: str, value: int, lo: int = 1) -> int:
+    """An integer flag that must be >= ``lo``, else a ``UsageError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise UsageError(f"{flag} {value!r} is out of range; allowed: an integer >= {lo}")
+    return value
+
+
+def check_number(flag: str, value: float, *, positive: bool = False) -> float:
+    """A finite number flag, ``>= 0`` (or ``> 0`` with ``positive``), else a
+    ``UsageError`` naming it."""
+    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        allowed = "a finite number > 0" if positive else "a finite number >= 0"
+        raise UsageError(f"{flag} {value!r} is out of range; allowed: {allowed}")
+    return value
+
+
+def parse_point(text: str, what: str = "goal"):
+    """A point of an env's position plane, ``x,y`` (``x`` for 1-D envs): comma-separated
+    numbers; the env's spec checks their count and bounds once the run is loaded."""
     parts = text.replace(" ", "").split(",")
     try:
-        if len(parts) != 2:
+        if not parts or not all(parts):
             raise ValueError
-        x, y = (float(p) for p in parts)
+        return [float(p) for p in parts]
     except ValueError:
-        raise UsageError(f"malformed {what} {text!r}: expected x,y (two numbers, e.g. "
-                         "0.5,-0.3)") from None
-    return [x, y]
+        raise UsageError(f"malformed {what} {text!r}: expected comma-separated numbers, one "
+                         "per position axis (e.g. 0.5,-0.3)") from None
+
+
+parse_xy = parse_point  # the arena bodies' name for it
 
 
 def parse_waypoints(text: str):
     items = text.replace(";", " ").split()
     if not items:
         raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
-    return [parse_xy(t, "waypoint") for t in items]
+    return [parse_point(t, "waypoint") for t in items]
 
 
 def parse_vector(text: str, what: str):
@@ -44,6 +72,15 @@ def parse_vector(text: str, what: str):
     except ValueError:
         raise UsageError(f"malformed {what} {text!r}: expected comma-separated numbers") \
             from None
+
+
+def check_rule(rule: str) -> str:
+    from sags_brax.planning import ATTENTION_RULES
+
+    if rule not in ATTENTION_RULES:
+        raise UsageError(f"unknown attention rule {rule!r}; allowed: "
+                         f"{', '.join(ATTENTION_RULES)}")
+    return rule
 
 
 def _config_epilog() -> str:
@@ -86,11 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="steer a trained agent zero-shot to a goal or waypoints")
     pl.add_argument("--run", required=True)
     g = pl.add_mutually_exclusive_group(required=True)
-    g.add_argument("--goal", help="x,y in [-1, 1]^2")
+    g.add_argument("--goal", help="a point of the env's position plane: x,y (in [-1, 1]^2 "
+                   "for Amoeba and planar; x for halfcheetah)")
     g.add_argument("--waypoints", help='"x,y x,y ..."')
-    pl.add_argument("--start", help="x,y[,heading] (default the origin, heading 0)")
+    pl.add_argument("--start", help="x,y[,heading] for the arena bodies, the position for "
+                    "the suite (default the origin)")
     pl.add_argument("--max-steps", type=int, default=400)
-    pl.add_argument("--radius", type=float, default=0.05)
+    pl.add_argument("--radius", type=float, default=None, help="arrival radius (default "
+                    "the env's: 0.05 for Amoeba, 1 for the suite)")
     pl.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: greedy)")
     pl.add_argument("--rule", default="direction", help="attention rule: direction, paper, "
                     "argmax")
@@ -114,14 +154,19 @@ def _optional_command(name: str):
 
 
 def cmd_train(args) -> int:
-    from sags_brax.config import Config, from_dict, load_json, parse_override
+    from sags_brax.config import Config, load_json, parse_override
     from sags_brax.runner import train
 
     if args.resume:
         if args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
             raise UsageError("--resume takes the run directory; do not pass a different --out")
+        for attr, flag in CONFIG_FLAGS:
+            if getattr(args, attr) not in (None, []):
+                raise UsageError(f"{flag} cannot be used with --resume: a resumed run keeps "
+                                 f"the config saved in {args.resume} (only --iterations may "
+                                 "change, to extend it)")
         agent = train(None, args.resume, resume=True, progress=not args.quiet,
-                      evaluate_at_end=not args.no_eval)
+                      evaluate_at_end=not args.no_eval, iterations=args.iterations)
         _print_eval(agent.eval)
         return 0
     fields = load_json(args.config) if args.config else {}
@@ -133,7 +178,7 @@ def cmd_train(args) -> int:
     for k in ("env", "skills", "seed", "iterations"):
         if getattr(args, k) is not None:
             fields[k] = getattr(args, k)
-    config = from_dict({**Config().to_dict(), **fields})
+    config = Config.for_env(fields.pop("env", "amoeba"), **fields)
     out = args.out or os.path.join("runs", f"{config.env}-n{config.skills}-s{config.seed}")
     agent = train(config, out, force=args.force, progress=not args.quiet,
                   evaluate_at_end=not args.no_eval)
@@ -161,30 +206,39 @@ def cmd_eval(args) -> int:
 
 
 def cmd_plan(args) -> int:
+    # every check of the flags before anything is loaded or compiled
+    check_count("--max-steps", args.max_steps)
+    check_number("--alpha", args.alpha)
+    if args.radius is not None:
+        check_number("--radius", args.radius, positive=True)
+    check_rule(args.rule)
+    wps = [parse_point(args.goal)] if args.goal else parse_waypoints(args.waypoints)
+    start = parse_vector(args.start, "start") if args.start else None
+
     import jax
     import numpy as np
 
     from sags_brax.agent import load
 
-    wps = [parse_xy(args.goal)] if args.goal else parse_waypoints(args.waypoints)
-    start = parse_vector(args.start, "start") if args.start else None
     agent = load(args.run)
-    obs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=args.radius,
-                                key=jax.random.PRNGKey(args.seed), alpha=args.alpha,
-                                rule=args.rule, start=start)
-    obs = np.asarray(obs)
-    d = np.linalg.norm(obs[:, None, :2] - np.asarray(wps)[None], axis=-1)
-    res = {"arrived": arrived, "final_xy": obs[-1, :2].round(4).tolist(),
-           "final_distance": float(d[-1, -1]), "steps": int(obs.shape[0] - 1)}
+    radius = agent.spec.protocol.radius if args.radius is None else args.radius
+    recs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=radius,
+                                 key=jax.random.PRNGKey(args.seed), alpha=args.alpha,
+                                 rule=args.rule, start=start)
+    pos = np.asarray(recs["pos"])  # the env's position plane
+    d = np.linalg.norm(pos[:, None] - np.asarray(wps, np.float32)[None], axis=-1)
+    res = {"arrived": arrived, "final_position": pos[-1].round(4).tolist(),
+           "final_distance": float(d[-1, -1]), "steps": int(pos.shape[0] - 1),
+           "radius": radius}
     if len(wps) == 1:
-        hits = np.nonzero(d[:, 0] < args.radius)[0]
+        hits = np.nonzero(d[:, 0] < radius)[0]
         res["first_arrival_step"] = int(hits[0]) if hits.size else None
     print(json.dumps(res))
     if args.out:
         from sags_brax.checkpoint import atomic_write
 
         atomic_write(args.out, json.dumps({**res, "waypoints": wps,
-                                           "xy": obs[:, :2].tolist()}).encode())
+                                           "positions": pos.tolist()}).encode())
     return 0
 
 
@@ -204,25 +258,19 @@ def _join_value_flags(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     argv = _join_value_flags(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(argv)
-    from sags_brax.agent import RunError
-    from sags_brax.checkpoint import CheckpointError
-    from sags_brax.config import ConfigError
-    from sags_brax.runner import DivergenceError, RunDirError
+    from sags_brax.runner import DivergenceError
 
     handlers = {"train": cmd_train, "eval": cmd_eval, "plan": cmd_plan}
     try:
         if args.command in handlers:
             return handlers[args.command](args)
         return _optional_command(args.command).run(args)
-    except (UsageError, ConfigError, RunError, RunDirError, CheckpointError) as e:
+    except InputError as e:  # bad user input only: any other ValueError is a bug
         print(f"sags-brax: error: {e}", file=sys.stderr)
         return 2
     except DivergenceError as e:
         print(f"sags-brax: error: {e} (last good checkpoint kept)", file=sys.stderr)
         return 1
-    except ValueError as e:  # our own input checks (goal outside the arena, ...)
-        print(f"sags-brax: error: {e}", file=sys.stderr)
-        return 2
     except OSError as e:
         print(f"sags-brax: error: {e.strerror or e}: {e.filename or ''}".rstrip(": "),
               file=sys.stderr)

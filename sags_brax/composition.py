@@ -24,7 +24,13 @@ The paper's claims about its figures, turned into numbers:
   linearly along that arc.
 
 Pure numpy functions take displacements, gradients or latents; ``agent_*`` wrappers run
-the rollouts (batched, greedy by default) and call them.
+the rollouts (batched, greedy by default) and call them. Displacements are read from the
+rollouts' positions (``records["pos"]``, the env's position plane) and the gradients are
+taken with respect to the position features, so the agent measures need an env whose
+features start with a 2-D position (``spec.goal_dims == (0, 1)``: Amoeba, the planar body,
+ant or humanoid with ``xy`` features); ``skill_geometry`` returns only a one-line
+``note`` for other specs (halfcheetah's 1-D plane, ``obs`` features). Lengths scale with
+the env (``batched.extent``: 1 on Amoeba, where the numbers are as first defined).
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ import jax
 import numpy as np
 
 from sags_brax import batched
+from sags_brax.errors import InputError
 
 SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
 _EPS = 1e-9
@@ -84,7 +91,10 @@ def vector_angle_deg(u, v) -> np.ndarray:
 
 
 # -------------------------------------------------------------- gradient geometry
-INTERIOR = 0.7  # |x|, |y| <= this: the interior of the arena for gradient_angle_interior
+INTERIOR = 0.7  # |x|, |y| <= this (times the arena's half-side): the interior of the arena
+#                for gradient_angle_interior
+MIN_DISP = 0.05  # an interpolation endpoint that moved less (times batched.extent) is
+#                  ambiguous in agent_composition
 
 
 def gradient_angle(grads, min_norm: float = 1e-6) -> dict:
@@ -94,7 +104,7 @@ def gradient_angle(grads, min_norm: float = 1e-6) -> dict:
     mean angle between the vectors themselves (0 to 180)."""
     g = np.asarray(grads, np.float64).reshape(-1, *np.shape(grads)[-2:])
     if g.shape[1:] != (2, 2):
-        raise ValueError(f"gradient_angle needs n = 2 gradients [..., 2, 2], got {g.shape}")
+        raise InputError(f"gradient_angle needs n = 2 gradients [..., 2, 2], got {g.shape}")
     ok = np.all(np.linalg.norm(g, axis=-1) > min_norm, axis=-1)
     if not ok.any():
         return {"mean_deg": float("nan"), "median_deg": float("nan"),
@@ -190,7 +200,7 @@ def composition_score(disp, t=None, tol_deg: float = 1.0, min_arc_deg: float = 2
     """
     d = np.asarray(disp, np.float64)
     if d.ndim != 2 or d.shape[1] != 2 or d.shape[0] < 2:
-        raise ValueError(f"disp must be [T >= 2, 2], got shape {d.shape}")
+        raise InputError(f"disp must be [T >= 2, 2], got shape {d.shape}")
     T = d.shape[0]
     t = np.linspace(0.0, 1.0, T) if t is None else np.asarray(t, np.float64)
     h = headings(d)
@@ -220,7 +230,7 @@ def interpolation_weights(n: int, i: int, j: int, ci: float = 1.0, cj: float = 1
                           points: int = 11):
     """``t`` ``[points]`` and ``w(t) = (1 - t) C_i e_i + t C_j e_j`` ``[points, n]``."""
     if not (0 <= i < n and 0 <= j < n and i != j):
-        raise ValueError(f"skills i={i}, j={j} must be two different indices in [0, {n})")
+        raise InputError(f"skills i={i}, j={j} must be two different indices in [0, {n})")
     t = np.linspace(0.0, 1.0, points, dtype=np.float32)
     w = np.zeros((points, n), np.float32)
     w[:, i] = (1 - t) * ci
@@ -249,18 +259,24 @@ def agent_composition(agent, pairs=None, signs=SIGNS, points: int = 11, steps: i
     """Composition of an agent's skills: for each pair ``(i, j)`` (default all pairs) and
     sign choice ``(C_i, C_j)``, roll out ``w(t)`` at ``points`` values of t (greedy by
     default, all in one batch) for ``steps`` steps from the origin and score the
-    displacements with ``composition_score``. ``steps`` is kept short (50 steps reach at
-    most 1.0 from the origin) so that walls do not bend the headings."""
+    displacements (in the position plane) with ``composition_score``. ``steps`` is kept
+    short (50 steps reach at most 1.0 from the origin on Amoeba) so that walls do not bend
+    the headings. ``min_disp`` defaults to ``MIN_DISP * batched.extent(spec)``."""
     n = agent.skills
     if n < 2:
-        raise ValueError("composition needs at least 2 skills")
+        raise InputError("composition needs at least 2 skills")
+    spec = agent.env.spec
+    if spec.position_size != 2:
+        raise InputError(f"composition measures headings in a 2-D position plane; "
+                         f"{spec.name}'s is {spec.position_size}-D")
+    score_kw.setdefault("min_disp", MIN_DISP * batched.extent(spec))
     pairs = list(itertools.combinations(range(n), 2)) if pairs is None else \
         [tuple(p) for p in pairs]
     cases = [(i, j, ci, cj) for (i, j) in pairs for (ci, cj) in signs]
     ws = [interpolation_weights(n, i, j, ci, cj, points)[1] for (i, j, ci, cj) in cases]
     t = np.linspace(0.0, 1.0, points)
-    obs = batched.rollouts(agent, np.concatenate(ws), steps, alpha, key)
-    disp = (obs[:, -1, :2] - obs[:, 0, :2]).reshape(len(cases), points, 2)
+    pos = batched.rollouts(agent, np.concatenate(ws), steps, alpha, key)["pos"]
+    disp = (pos[:, -1] - pos[:, 0]).reshape(len(cases), points, 2)
     scores = []
     for (i, j, ci, cj), d in zip(cases, disp, strict=True):
         s = composition_score(d, t, **score_kw)
@@ -270,7 +286,9 @@ def agent_composition(agent, pairs=None, signs=SIGNS, points: int = 11, steps: i
 
 
 def agent_gradients(agent, grid: int = 21):
-    """``(xy, latents, grads)`` of the agent's encoder on a ``grid x grid`` lattice."""
+    """``(xy, latents, grads)`` of the agent's encoder on a ``grid x grid`` lattice of the
+    position features (``batched.latent_field``: the arena, or twice the farthest goal
+    distance)."""
     return batched.latent_field(agent, grid)
 
 
@@ -285,25 +303,40 @@ def agent_alignment(agent, grads=None, steps: int = 50, alpha: float = 0.0, key=
     n = agent.skills
     eye = np.eye(n, dtype=np.float32)
     w = np.concatenate([eye, -eye])
-    obs = batched.rollouts(agent, w, steps, alpha, key)
-    disp = obs[:, -1, :2] - obs[:, 0, :2]
+    pos = batched.rollouts(agent, w, steps, alpha, key)["pos"]
+    disp = pos[:, -1] - pos[:, 0]
     expect = np.concatenate([d, -d])
     ang = alignment_deg(disp, expect)
     return {"mean_deg": float(np.mean(ang)), "per_skill_deg": ang.round(2).tolist(),
             "steps": steps, "alpha": alpha}
 
 
+def geometry_skip_reason(spec) -> str | None:
+    """Why ``skill_geometry`` cannot measure an env of ``spec`` (None: it can)."""
+    if spec.goal_dims != (0, 1):
+        return (f"skill geometry skipped: {spec.name} with features {spec.feature!r} has no "
+                "2-D position in its features")
+    return None
+
+
 def skill_geometry(agent, grid: int = 21, key=None, composition_kw=None) -> dict:
-    """Every measure of this module for one agent, as a JSON-ready dict."""
+    """Every measure of this module for one agent, as a JSON-ready dict; for an env whose
+    features hold no 2-D position only ``{"skills", "grid", "note"}``
+    (``geometry_skip_reason``)."""
     key = jax.random.PRNGKey(0) if key is None else key
     k1, k2 = jax.random.split(key)
-    xy, lat, grads = agent_gradients(agent, grid)
+    spec = agent.env.spec
     out = {"skills": agent.skills, "grid": grid}
+    reason = geometry_skip_reason(spec)
+    if reason is not None:
+        return {**out, "note": reason}
+    xy, lat, grads = agent_gradients(agent, grid)
     if agent.skills == 2:
         out["gradient_angle"] = gradient_angle(grads)
-        # Away from the walls, where the clipped dynamics leave one direction untried.
-        inner = np.max(np.abs(np.asarray(xy)), axis=-1) <= INTERIOR
-        out["gradient_angle_interior"] = gradient_angle(np.asarray(grads)[inner])
+        if spec.bounds is not None:
+            # Away from the walls, where the clipped dynamics leave one direction untried.
+            inner = np.max(np.abs(np.asarray(xy)), axis=-1) <= INTERIOR * batched.extent(spec)
+            out["gradient_angle_interior"] = gradient_angle(np.asarray(grads)[inner])
         # The skills' overall directions: the line angle between their mean gradients.
         d, _ = mean_directions(grads)
         out["mean_direction_angle_deg"] = float(line_angle_deg(d[0], d[1]))

@@ -12,10 +12,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from sags_brax.errors import InputError
+
 CONFIG_VERSION = 1
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A config field has a bad value; the message names the field and what is allowed."""
 
 
@@ -26,7 +28,16 @@ def _f(default, help: str, **kw):
 @dataclass(frozen=True)
 class Config:
     # --- problem ---
-    env: str = _f("amoeba", "environment name (see sags_brax.envs.ENV_NAMES)")
+    env: str = _f("amoeba", "environment name: amoeba, planar or any Brax env (ant, "
+                  "halfcheetah, humanoid, ...; see sags_brax.envs.ENV_NAMES)")
+    backend: str | None = _f(None, "physics backend of a Brax suite env (mjx, spring, "
+                             "positional, generalized); unset: the env's default",
+                             kind=str)
+    terminate: bool = _f(False, "keep Brax's early termination (suite envs; off: whole "
+                         "episodes)")
+    agent: str = _f("auto", "policy learner: soft_q (discrete action table), sac "
+                    "(continuous), auto = by the env's action space",
+                    choices=("auto", "soft_q", "sac"))
     skills: int = _f(8, "number of skills n = latent dimensions", lo=1, hi=64)
     seed: int = _f(0, "random seed", lo=0, hi=2**31 - 1)
     random_start: bool = _f(True, "start training episodes at random states (uniform position "
@@ -48,8 +59,10 @@ class Config:
     relabel: bool = _f(True, "recompute buffer rewards with the current encoder every "
                        "iteration (False: keep the reward stored at collection)")
     # --- encoder (J_L) ---
-    encoder_features: str = _f("xy", "what the encoder sees: xy = position, obs = whole "
-                               "observation", choices=("xy", "obs"))
+    encoder_features: str | None = _f(None, "what the encoder sees: xy = position (x for "
+                                      "1-D envs), xy_vel = position and velocity (planar, "
+                                      "suite), obs = whole observation; unset: the env's "
+                                      "default (xy)", kind=str)
     lambda_l: float | None = _f(None, "weight of the L2 term on latent steps in J_L; "
                                 "unset (null; --set lambda_l=auto): sqrt(8 / skills), i.e. "
                                 "1 at 8 skills and 2 at 2", lo=0.0, hi=1e6, kind=float)
@@ -68,8 +81,16 @@ class Config:
     q_updates: int = _f(200, "Q updates per iteration", lo=0, hi=10**6)
     buffer_size: int = _f(32000, "replay buffer capacity in transitions (whole episodes)",
                           lo=1, hi=10**8)
-    target_period: int = _f(100, "Q updates between hard target-network refreshes", lo=1,
-                            hi=10**7)
+    target_period: int = _f(100, "Q updates between hard target-network refreshes "
+                            "(soft_q)", lo=1, hi=10**7)
+    # --- continuous agent (sac) ---
+    tau: float = _f(0.005, "Polyak rate of the SAC target critics", lo=0.0, hi=1.0,
+                    open_lo=True)
+    alpha_mode: str = _f("fixed", "SAC temperature: fixed = alpha, tuned = learned to "
+                         "target_entropy (starting at alpha)", choices=("fixed", "tuned"))
+    target_entropy: float | None = _f(None, "SAC target entropy when tuned; unset: "
+                                      "-action_size", lo=-1e4, hi=1e4, kind=float)
+    obs_norm: bool = _f(False, "normalise SAC observations by running mean and std")
     # --- networks ---
     hidden_layers: int = _f(4, "hidden layers of both MLPs", lo=1, hi=32)
     hidden_size: int = _f(128, "units per hidden layer (ELU)", lo=1, hi=8192)
@@ -81,10 +102,22 @@ class Config:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             _check_field(f, getattr(self, f.name))
-        from sags_brax.envs import ENV_NAMES
+        from sags_brax import envs
 
-        if self.env not in ENV_NAMES:
-            raise ConfigError(f"env: unknown env {self.env!r}; allowed: {', '.join(ENV_NAMES)}")
+        if self.env not in envs.ENV_NAMES:
+            raise ConfigError(f"env: unknown env {self.env!r}; allowed: "
+                              f"{', '.join(envs.ENV_NAMES)}")
+        kinds = envs.feature_kinds(self.env)
+        if self.encoder_features is not None and self.encoder_features not in kinds:
+            raise ConfigError(f"encoder_features: {self.encoder_features!r} is not a feature "
+                              f"of {self.env}; allowed: {', '.join(kinds)}")
+        backends = envs.backends(self.env)
+        if self.backend is not None and self.backend not in backends:
+            raise ConfigError(f"backend: {self.env} has no backend {self.backend!r}; "
+                              f"allowed: {', '.join(backends)}")
+        if self.agent == "soft_q" and self.env not in ("amoeba", "planar"):
+            raise ConfigError(f"agent: soft_q needs an env with an action table (amoeba, "
+                              f"planar), not {self.env}; use sac or auto")
         if self.buffer_size < self.num_envs * self.episode_length:
             raise ConfigError(
                 f"buffer_size: {self.buffer_size} is smaller than one iteration of data "
@@ -124,6 +157,18 @@ class Config:
     def encoder_updates(self) -> int:
         return self.encoder_epochs * (self.num_envs * self.episode_length
                                       // self.encoder_batch_size)
+
+    @staticmethod
+    def for_env(env: str, **changes) -> Config:
+        """The defaults for ``env`` (``sags_brax.envs.train_defaults``: Amoeba's are the
+        plain defaults; the suite's are SAC-sized), then ``changes``."""
+        from sags_brax.envs import train_defaults
+
+        try:
+            base = train_defaults(env)
+        except ValueError as e:
+            raise ConfigError(f"env: {e}") from None
+        return from_dict({**Config().to_dict(), **base, "env": env, **changes})
 
     # --- (de)serialisation ---
     def to_dict(self) -> dict[str, Any]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from sags_brax.networks import MLP, features
+from sags_brax.networks import MLP
 from sags_brax.skills import clamped_log_sigmoid
 
 
@@ -13,9 +13,10 @@ def make_encoder(n: int, hidden_layers: int, hidden_size: int) -> MLP:
     return MLP(hidden=(hidden_size,) * hidden_layers, out=n)
 
 
-def encode(net: MLP, params, obs: jax.Array, kind: str, scale: float) -> jax.Array:
-    """``L(s) = scale * MLP(features(s))``: the static latent scale (Sec. III-E)."""
-    return scale * net.apply(params, features(obs, kind))
+def encode(net: MLP, params, feat: jax.Array, scale: float) -> jax.Array:
+    """``L(s) = scale * MLP(features(s))``: the static latent scale (Sec. III-E). ``feat``
+    are the env's ``spec.features(state)`` (``sags_brax.envs.spec``)."""
+    return scale * net.apply(params, feat)
 
 
 def encoder_loss(l_t1, l_t, a, c, lambda_l: float, floor: float = 0.0, l2: str = "norm"):

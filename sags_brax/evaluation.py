@@ -1,42 +1,39 @@
-"""Skill-quality metrics the paper never gave (``sags-brax eval``).
+"""Skill-quality metrics the paper never gave (``sags-brax eval``), on any env.
+
+The protocol is the env's (``env.spec.protocol``, ``sags_brax.envs.spec.EvalProtocol``);
+positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of the result:
 
 - ``log_q``: mean over episodes of ``log q(z | L(s_T) - L(s_0))`` (eq. 13), for random
   skills acting at the training temperature for one training episode length.
-- ``coverage``: fraction of the 20 x 20 cells of [-1, 1]^2 visited by 64 random skills'
-  200-step rollouts from the start, acting at alpha 0.01.
-- ``goal_hit`` / ``goal_end``: fraction of 50 goals uniform in [-0.9, 0.9]^2 that the
-  closed-loop planner, started fresh at the origin for each, comes within 0.05 of at any
-  step / at the last step, in 400 steps at alpha 0.01; ``goal_dist``: mean final
-  distance; ``goal_steps``: mean steps to first arrival (a miss counts 400).
-- ``waypoint_done``: fraction of waypoint tours (4 random waypoints each) completed.
+- ``coverage``, ``coverage_cells``: cells of side ``protocol.cell`` of the position plane
+  visited by ``coverage_skills`` random skills' ``coverage_steps``-step rollouts from the
+  start at ``coverage_alpha`` (0: deterministic); ``coverage`` is the fraction of the
+  arena's cells (bounded envs: Amoeba's 20 x 20) or the count (unbounded: METRA's metric).
+- ``displacement``: mean distance from the start at the end of those rollouts;
+  ``position_min`` / ``position_max``: the extent they reached on each position axis.
+- ``goal_hit`` / ``goal_end``: fraction of ``goals`` goals (uniform in the shrunk arena,
+  or at ``goal_distance`` from the start) that the closed-loop planner, started fresh at
+  the origin for each, comes within ``radius`` of at any step / at the last step, in
+  ``goal_steps`` steps at ``plan_alpha``; ``goal_dist``: mean final distance;
+  ``goal_steps``: mean steps to first arrival (a miss counts ``goal_steps``). Absent
+  (``None``) where the features do not hold the position.
+- ``waypoint_done``: fraction of waypoint tours (``tour_waypoints`` random waypoints each)
+  completed (``None`` when ``tours`` is 0).
+- ``random_policy`` and ``untrained`` (with ``chance=True``): the same numbers for
+  uniformly random actions and for the agent at initialisation, the chance levels.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import jax
 import numpy as np
 
+from sags_brax.envs.spec import EvalProtocol
 from sags_brax.skills import log_q, sample_skills
 
-
-@dataclass(frozen=True)
-class EvalProtocol:
-    goals: int = 50
-    goal_range: float = 0.9
-    goal_steps: int = 400
-    radius: float = 0.05
-    plan_alpha: float = 0.01
-    rule: str = "direction"
-    coverage_skills: int = 64
-    coverage_steps: int = 200
-    coverage_alpha: float = 0.01
-    grid: int = 20
-    log_q_episodes: int = 64
-    tours: int = 10
-    tour_waypoints: int = 4
-    tour_steps: int = 800
+__all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
 
 
 def coverage_fraction(xy: np.ndarray, grid: int = 20) -> float:
@@ -46,42 +43,88 @@ def coverage_fraction(xy: np.ndarray, grid: int = 20) -> float:
     return len({(int(i), int(j)) for i, j in cells}) / float(grid * grid)
 
 
-def evaluate(agent, seed: int = 0, protocol: EvalProtocol = EvalProtocol()) -> dict:
-    """Run every metric of the protocol on ``agent``; returns a JSON-ready dict.
+def goal_metrics(pos: np.ndarray, goals: np.ndarray, reached: np.ndarray, radius: float,
+                 budget: int) -> dict:
+    """Hit, end, final distance and steps to arrive, from planned positions ``[G, T + 1,
+    P]``, goals ``[G, P]`` and first-arrival steps ``[G]`` (-1: never)."""
+    final = np.linalg.norm(pos[:, -1] - goals, axis=-1)
+    hit = reached >= 0
+    return {"goal_hit": float(np.mean(hit)), "goal_end": float(np.mean(final < radius)),
+            "goal_dist": float(np.mean(final)),
+            "goal_steps": float(np.mean(np.where(hit, reached, budget)))}
+
+
+def _spread(spec, pos: np.ndarray) -> dict:
+    """Coverage, mean final displacement and extent of rollouts' positions ``[B, T, P]``."""
+    flat = pos.reshape(-1, pos.shape[-1])
+    return {**spec.coverage(pos),
+            "displacement": float(np.mean(np.linalg.norm(pos[:, -1] - pos[:, 0], axis=-1))),
+            "position_min": np.round(flat.min(axis=0), 4).tolist(),
+            "position_max": np.round(flat.max(axis=0), 4).tolist()}
+
+
+def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
+             chance: bool = True) -> dict:
+    """Run every metric of the protocol (default the env's) on ``agent``; returns a
+    JSON-ready dict (keys in the module doc).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
-    second seed's agent is evaluated without compiling again."""
+    second seed's agent (and the untrained row) is evaluated without compiling again."""
     from sags_brax import batched
 
-    p = protocol
+    spec = agent.env.spec
+    p = spec.protocol if protocol is None else protocol
     cfg = agent.config
     n = cfg.skills
     key = jax.random.PRNGKey(seed)
     k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
-    goals = jax.random.uniform(k_goal, (p.goals, 1, 2), minval=-p.goal_range,
-                               maxval=p.goal_range)
-    tours = jax.random.uniform(k_tour, (p.tours, p.tour_waypoints, 2), minval=-p.goal_range,
-                               maxval=p.goal_range)
-    g_obs, g_reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
-                                     p.rule, k_plan)
+    plan = spec.can_plan and p.goals > 0
+    out: dict = {}
+
+    def goals_and_tours(random: bool) -> dict:
+        if not plan:
+            return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
+                    "waypoint_done": None}
+        goals = np.asarray(spec.sample_goals(k_goal, (p.goals, 1)))
+        recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
+                                      p.rule, k_plan, random=random)
+        res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
+        res["waypoint_done"] = None
+        if p.tours > 0:
+            tours = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
+            _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius,
+                                         p.rule, k_tour_run, random=random)
+            res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
+        return res
+
+    res_goals = goals_and_tours(False)
     a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
-    cov_obs = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov)
+    cov = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov)
     a2, c2 = sample_skills(k_lq_z, p.log_q_episodes, n, cfg.attention)
-    lq_obs = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
-    lat = np.asarray(agent.encode(lq_obs[:, [0, -1]]))  # L(s_0), L(s_T)
-    lq = np.asarray(log_q(a2, c2, lat[:, 1] - lat[:, 0]))
-    _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius, p.rule,
-                                 k_tour_run)
-    final = np.linalg.norm(g_obs[:, -1, :2] - np.asarray(goals)[:, 0], axis=-1)
-    hit = g_reached[:, 0] >= 0
-    return {
-        "log_q": float(np.mean(lq)),
-        "coverage": coverage_fraction(cov_obs[..., :2], p.grid),
-        "goal_hit": float(np.mean(hit)),
-        "goal_end": float(np.mean(final < p.radius)),
-        "goal_dist": float(np.mean(final)),
-        "goal_steps": float(np.mean(np.where(hit, g_reached[:, 0], p.goal_steps))),
-        "waypoint_done": float(np.mean(np.all(t_reached >= 0, axis=-1))),
-        "seed": int(seed),
-        "protocol": asdict(p),
-    }
+    lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
+    lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
+    out["log_q"] = float(np.mean(np.asarray(log_q(a2, c2, lat[:, 1] - lat[:, 0]))))
+    out.update(_spread(spec, cov["pos"]))
+    out.update(res_goals)
+    if chance:
+        rnd = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov,
+                               random=True)
+        out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
+        out["untrained"] = _untrained(agent, seed, p)
+    out.update(seed=int(seed), env=spec.name, features=spec.feature, protocol=asdict(p))
+    return out
+
+
+def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
+    """The eval of the agent as initialised for its config's seed (same kernels)."""
+    from sags_brax.agent import Agent
+    from sags_brax.train import init_networks
+
+    state, enc_params, _ = init_networks(agent.nets, agent.env.spec,
+                                         jax.random.PRNGKey(agent.config.seed))
+    fresh = Agent(agent.config, agent.nets.learner.policy_params(state), enc_params,
+                  agent.env)
+    res = evaluate(fresh, seed, protocol, chance=False)
+    for k in ("seed", "env", "features", "protocol"):
+        res.pop(k)
+    return res

@@ -1,4 +1,5 @@
-"""The two MLPs: the soft Q-network Q(s, w, .) and the state encoder L(features(s))."""
+"""The MLP of every network here (Q-networks, actor, critics, the encoder L) and the
+policy input ``[obs, w]``."""
 
 from __future__ import annotations
 
@@ -20,16 +21,6 @@ class MLP(nn.Module):
         for h in self.hidden:
             x = nn.elu(nn.Dense(h)(x))
         return nn.Dense(self.out)(x)
-
-
-def features(obs: jax.Array, kind: str) -> jax.Array:
-    """What the encoder sees: ``xy`` = the first two observation entries (x, y position;
-    for Amoeba and the planar body), ``obs`` = the whole observation."""
-    if kind == "xy":
-        return obs[..., :2]
-    if kind == "obs":
-        return obs
-    raise ValueError(f"encoder_features must be 'xy' or 'obs', got {kind!r}")
 
 
 def q_input(obs: jax.Array, w: jax.Array) -> jax.Array:

@@ -1,7 +1,10 @@
 """Zero-shot motion planning (Algorithm 2, Sec. III-F) and skill rollouts.
 
 Each step of closed-loop planning: ``dl = L(target) - L(s_t)``, ``C = sign(dl)`` and an
-attention ``A`` by one of three rules, then act with ``w = A * C``:
+attention ``A`` by one of three rules, then act with ``w = A * C``. The target is the
+env's ``spec.target_features(features(s_t), goal)`` (the goal's position, zero velocity
+where velocity is a feature; ``sags_brax.envs.spec``), so planning runs in any feature
+space and arrival is measured in the env's position plane.
 
 - ``direction``: ``A = |dl| / ||dl||_1``, the rule the original code used (default);
 - ``paper``: eq. 17, ``A = log sigmoid(C * dl) / ||log sigmoid(C * dl)||_1``, taken in
@@ -17,27 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sags_brax.agents import soft_q
-from sags_brax.networks import q_input
+from sags_brax.errors import InputError
 
 ATTENTION_RULES = ("direction", "paper", "argmax")
-
-
-def check_points(points, what: str) -> np.ndarray:
-    """``[k, 2]`` finite x, y points inside the arena [-1, 1]^2, else a one-line
-    ``ValueError`` naming the bad point and what is allowed."""
-    arr = np.asarray(points, np.float32)
-    if arr.ndim == 1:
-        arr = arr[None]
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise ValueError(f"{what} must be x,y pairs, got an array of shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be finite numbers, got {arr.tolist()}")
-    bad = np.abs(arr) > 1.0
-    if bad.any():
-        p = arr[np.argwhere(bad)[0][0]].tolist()
-        raise ValueError(f"{what} {p} is outside the arena; allowed: x and y in [-1, 1]")
-    return arr
 
 
 def plan_skill(dl: jax.Array, rule: str = "direction"):
@@ -50,7 +35,7 @@ def plan_skill(dl: jax.Array, rule: str = "direction"):
     elif rule == "argmax":
         mag = jax.nn.one_hot(jnp.argmax(jax.nn.log_sigmoid(c * dl), axis=-1), dl.shape[-1])
     else:
-        raise ValueError(f"unknown attention rule {rule!r}; allowed: {', '.join(ATTENTION_RULES)}")
+        raise InputError(f"unknown attention rule {rule!r}; allowed: {', '.join(ATTENTION_RULES)}")
     total = jnp.sum(mag, axis=-1, keepdims=True)
     n = dl.shape[-1]
     a = jnp.where(total > 0, mag / jnp.where(total > 0, total, 1.0), 1.0 / n)
@@ -58,81 +43,108 @@ def plan_skill(dl: jax.Array, rule: str = "direction"):
 
 
 class Policy:
-    """What a rollout needs: the env, the action table, the Q-net and the encoder.
+    """What a rollout needs: the env, ``act(obs, w, key, temperature) -> env action`` and
+    ``latent_fn(features) -> L``, both closing over parameters."""
 
-    ``q_fn(obs, w) -> Q values`` and ``latent_fn(obs) -> L(s)`` close over parameters.
-    """
-
-    def __init__(self, env, table, q_fn, latent_fn):
-        self.env, self.table, self.q_fn, self.latent_fn = env, table, q_fn, latent_fn
-
-
-def _start(env, key, start):
-    state = env.reset(key)
-    if start is None:
-        return state
-    return env.reset_at(key, start)
+    def __init__(self, env, act, latent_fn):
+        self.env, self.act, self.latent_fn = env, act, latent_fn
+        self.spec = env.spec
 
 
-def skill_rollout(pol: Policy, w, steps: int, key, alpha: float, start=None):
-    """Roll out the fixed skill ``w = A * C`` for ``steps`` steps: observations
-    ``[steps + 1, obs_size]``. ``start`` is an optional pose ``[x, y, th]``."""
+def _record(pol: Policy, state) -> dict:
+    """What a rollout keeps of each state: observation, features, position and (for
+    filming) the model's ``qpos``."""
+    spec = pol.spec
+    rec = {"obs": state.obs, "feat": spec.features(state), "pos": spec.position(state)}
+    if spec.render is not None:
+        rec["qpos"] = spec.render.qpos(state)
+    return rec
+
+
+def _stack(recs: dict, last: dict) -> dict:
+    return {k: jnp.concatenate([v, last[k][None]], axis=0) for k, v in recs.items()}
+
+
+def skill_rollout(pol: Policy, w, steps: int, key, alpha, start, random=False) -> dict:
+    """Roll out the fixed skill ``w = A * C`` for ``steps`` steps from ``start`` (the
+    spec's ``start_names``) at temperature ``alpha``. Returns the records (``_record``),
+    each ``[steps + 1, ...]``. ``random``: act uniformly at random instead (the chance
+    level of the eval); ``alpha`` and ``random`` may be traced scalars."""
     k0, key = jax.random.split(key)
-    state = _start(pol.env, k0, start)
+    state = pol.env.reset_at(k0, start)
 
     def body(state, k):
-        idx = soft_q.act(k, pol.q_fn(state.obs, w), alpha)
-        return pol.env.step(state, pol.table[idx]), state.obs
+        if random is True:
+            action = random_action(pol.env, k)
+        else:
+            action = pol.act(state.obs, w, k, alpha)
+            if random is not False:  # a traced flag: one compiled rollout serves both
+                action = jnp.where(random, random_action(pol.env, k), action)
+        return pol.env.step(state, action), _record(pol, state)
 
-    last, obs = jax.lax.scan(body, state, jax.random.split(key, steps))
-    return jnp.concatenate([obs, last.obs[None]], axis=0)
+    last, recs = jax.lax.scan(body, state, jax.random.split(key, steps))
+    return _stack(recs, _record(pol, last))
 
 
-def goal_obs(obs: jax.Array, goal_xy: jax.Array) -> jax.Array:
-    """The observation of the target: the current one with x, y set to the goal."""
-    return obs.at[..., :2].set(goal_xy)
+def random_action(env, key) -> jax.Array:
+    """A uniformly random action: a random row of the action table (discrete envs) or
+    uniform in [-1, 1]^action_size."""
+    from sags_brax import envs
+
+    if envs.has_action_table(env):
+        table = envs.action_table(env)
+        return table[jax.random.randint(key, (), 0, table.shape[0])]
+    return jax.random.uniform(key, (env.action_size,), minval=-1.0, maxval=1.0)
 
 
 def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
-                     alpha: float = 0.01, rule: str = "direction", start=None):
-    """Closed-loop planning along ``waypoints`` ``[k, 2]`` (a goal is ``k = 1``).
+                     alpha: float = 0.01, rule: str = "direction", start=None,
+                     random: bool = False):
+    """Closed-loop planning along ``waypoints`` ``[k, P]`` (a goal is ``k = 1``).
 
     The target switches to the next waypoint once within ``radius`` of the current one.
-    Returns ``(obs [max_steps + 1, obs_size], reached [k] first-arrival step or -1)``.
-    """
+    Returns ``(records, reached [k] first-arrival step or -1)``; ``random`` acts uniformly
+    at random instead (the chance level); ``alpha``, ``radius`` and ``random`` may be
+    traced scalars."""
     k = waypoints.shape[0]
     k0, key = jax.random.split(key)
-    state = _start(pol.env, k0, start)
+    state = pol.env.reset_at(k0, start)
+    spec = pol.spec
 
     def body(carry, kk):
         state, i, reached, t = carry
-        obs = state.obs
-        dist = jnp.linalg.norm(obs[:2] - waypoints[i])
-        hit = dist < radius
+        pos = spec.position(state)
+        hit = jnp.linalg.norm(pos - waypoints[i]) < radius
         reached = jnp.where(hit & (reached[i] < 0), reached.at[i].set(t), reached)
         i = jnp.where(hit, jnp.minimum(i + 1, k - 1), i)
-        target = waypoints[i]
-        dl = pol.latent_fn(goal_obs(obs, target)) - pol.latent_fn(obs)
-        a, c = plan_skill(dl, rule)
-        idx = soft_q.act(kk, pol.q_fn(obs, a * c), alpha)
-        return (pol.env.step(state, pol.table[idx]), i, reached, t + 1), obs
+        if random is True:
+            action = random_action(pol.env, kk)
+        else:
+            feat = spec.features(state)
+            dl = pol.latent_fn(spec.target_features(feat, waypoints[i])) - pol.latent_fn(feat)
+            a, c = plan_skill(dl, rule)
+            action = pol.act(state.obs, a * c, kk, alpha)
+            if random is not False:  # a traced flag
+                action = jnp.where(random, random_action(pol.env, kk), action)
+        return (pol.env.step(state, action), i, reached, t + 1), _record(pol, state)
 
     init = (state, jnp.zeros((), jnp.int32), -jnp.ones((k,), jnp.int32), jnp.zeros((), jnp.int32))
-    (last, i, reached, t), obs = jax.lax.scan(body, init, jax.random.split(key, max_steps))
-    obs = jnp.concatenate([obs, last.obs[None]], axis=0)
-    # the last observation may arrive too
-    dist = jnp.linalg.norm(last.obs[:2] - waypoints[i])
-    reached = jnp.where((dist < radius) & (reached[i] < 0), reached.at[i].set(t), reached)
-    return obs, reached
+    (last, i, reached, t), recs = jax.lax.scan(body, init, jax.random.split(key, max_steps))
+    # the last state may arrive too
+    hit = jnp.linalg.norm(spec.position(last) - waypoints[i]) < radius
+    reached = jnp.where(hit & (reached[i] < 0), reached.at[i].set(t), reached)
+    return _stack(recs, _record(pol, last)), reached
 
 
-def make_policy(env, table, nets, q_params, enc_params, config) -> Policy:
+def make_policy(env, nets, policy_params, enc_params, config) -> Policy:
     from sags_brax.encoder import encode
 
-    def q_fn(obs, w):
-        return nets.q.apply(q_params, q_input(obs, w))
+    learner = nets.learner
 
-    def latent_fn(obs):
-        return encode(nets.encoder, enc_params, obs, config.encoder_features, config.latent_scale)
+    def act(obs, w, key, temperature):
+        return learner.act(policy_params, obs, w, key, temperature)[0]
 
-    return Policy(env, table, q_fn, latent_fn)
+    def latent_fn(feat):
+        return encode(nets.encoder, enc_params, feat, config.latent_scale)
+
+    return Policy(env, act, latent_fn)

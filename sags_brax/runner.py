@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import time
@@ -19,7 +20,9 @@ import jax
 
 from sags_brax import checkpoint
 from sags_brax.config import Config, ConfigError, from_dict
-from sags_brax.train import make_train
+from sags_brax.errors import InputError
+from sags_brax.agents import make_learner
+from sags_brax.train import make_env, make_train
 
 # A latent step larger than this (in scaled latent units) counts as an explosion: healthy
 # runs step about 0.01 to 1.
@@ -32,11 +35,14 @@ class DivergenceError(RuntimeError):
     """Training produced NaN/Inf or an exploding latent; the last good checkpoint is kept."""
 
 
-class RunDirError(ValueError):
+class RunDirError(InputError):
     """The output directory cannot be used as asked."""
 
 
 def _check_divergence(metrics: dict, iteration: int) -> None:
+    if metrics.get("all_bad", 0.0) > 0:
+        raise DivergenceError(f"training diverged at iteration {iteration}: the physics of "
+                              "every episode blew up (NaN or huge values)")
     for name in GUARDED:
         v = metrics[name]
         if not math.isfinite(v):
@@ -97,12 +103,17 @@ def _truncate_log(path: str, iteration: int) -> None:
 
 
 def train(config: Config, out: str | None = None, *, resume: bool = False, force: bool = False,
-          progress: bool = True, evaluate_at_end: bool = True, eval_seed: int | None = None):
+          progress: bool = True, evaluate_at_end: bool = True, eval_seed: int | None = None,
+          iterations: int | None = None):
     """Train SAGS with ``config``; returns the trained ``Agent`` (``agent.metrics`` holds
     the per-iteration log and ``agent.eval`` the final eval, if run).
 
     With ``out``, writes a run directory (see the module doc); ``resume=True`` continues
-    the run in ``out`` from its last checkpoint with the config saved there.
+    the run in ``out`` from its last checkpoint with the config saved there. With
+    ``resume``, ``iterations`` (if given) replaces the saved iteration count, which extends
+    the run (or shortens one not yet that far); it must be at least the iterations already
+    done, and the new count is written to ``out/config.json``. Without ``resume``, it
+    overrides ``config.iterations``.
     """
     from sags_brax.agent import Agent
     from sags_brax.evaluation import evaluate
@@ -113,10 +124,27 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
         if not os.path.isdir(out):
             raise RunDirError(f"cannot resume: run directory {out!r} does not exist")
         config = read_run_config(out)
-    elif out is not None:
+        if iterations is not None and iterations != config.iterations:
+            # the iterations done, from the last checkpoint's name: checked before anything
+            # is built or written
+            last = checkpoint.latest_checkpoint(out)
+            done = int(re.search(r"ckpt_(\d+)\.msgpack$", last).group(1)) if last else 0
+            if iterations < done:
+                raise RunDirError(f"cannot resume {out!r} with iterations {iterations}: it "
+                                  f"has already done {done} iterations (allowed: >= {done})")
+            before = config.iterations
+            config = config.replace(iterations=iterations)
+            checkpoint.atomic_write(os.path.join(out, "config.json"),
+                                    json.dumps(config.to_dict(), indent=2).encode())
+            print(f"resuming {out}: iterations {before} -> {iterations}", file=sys.stderr)
+    elif iterations is not None:
+        config = config.replace(iterations=iterations)
+    if not resume and out is not None:
         prepare_run_dir(out, config, force)
 
-    init, step = make_train(config)
+    env = make_env(config)
+    learner = make_learner(config, env)
+    init, step = make_train(config, env)
     jit_step = jax.jit(step, donate_argnums=0)
     state = jax.jit(init)(jax.random.PRNGKey(config.seed))
     start_iter, wall_before, log = 0, 0.0, []
@@ -178,7 +206,7 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
         if writer is not None:
             writer.close()
 
-    agent = Agent(config, state.q_params, state.enc_params)
+    agent = Agent(config, learner.policy_params(state.agent), state.enc_params, env)
     agent.metrics = log
     agent.eval = None
     train_wall = log[-1]["wall_time"] if log else 0.0

@@ -7,20 +7,32 @@ built on ``matplotlib.figure.Figure`` directly (Agg for PNG): no pyplot, no glob
 safe on a headless machine. Many rollouts are one jitted, vmapped call
 (``sags_brax.batched``).
 
-==========================  ===============================================  =========
+==========================  ===============================================  ==========
 function                    what (paper)                                     acting
-==========================  ===============================================  =========
+==========================  ===============================================  ==========
 ``latent_field``            L_i over (x, y) + gradient arrows (Figs. 1, 8)   -
-``skill_paths``             paths for chosen skills, legend A * C (Fig. 2)   alpha 0.01
+``skill_paths``             paths for chosen skills, legend A * C (Fig. 2)   alpha 0.01*
 ``interpolation_paths``     attention from skill i to j (Figs. 3, 5)         greedy
-``random_skill_paths``      64 random skills (Fig. 4)                        alpha 0.01
-``planning_paths``          closed-loop planning to targets (Fig. 6)         alpha 0.01
-``waypoint_path``           planning along waypoints (Fig. 7)                alpha 0.01
+``random_skill_paths``      64 random skills* (Fig. 4)                       alpha 0.01*
+``planning_paths``          closed-loop planning to targets (Fig. 6)         alpha 0.01*
+``waypoint_path``           planning along waypoints (Fig. 7)                alpha 0.01*
 ``training_curves``         log q, reward, entropy, losses vs env steps      -
-==========================  ===============================================  =========
+==========================  ===============================================  ==========
+
+(*: Amoeba's; by default the env's ``spec.protocol``: its coverage skills and
+temperature, its planning temperature, radius and budget.)
 
 ``paper_figures(agent, out_dir)`` draws all of them for one agent, named after the
 paper's figures (``figure_name``).
+
+Figures are drawn in the env's own position plane (``env.spec``, read from the rollouts'
+``records["pos"]``): inside the arena box for bounded envs (Amoeba's [-1, 1]^2), with
+limits from the data and equal aspect for unbounded ones (the suite), and, for 1-D
+position planes (halfcheetah), as x against time. The latent-field figures need the
+position as the first two features (``spec.goal_dims == (0, 1)``), the planning figures
+an env that can plan (``spec.can_plan``); ``paper_figures`` skips the others with a
+one-line note (``skip_reason``). Defaults that depend on the env's scale (temperature,
+arrival radius, planning budget, number of random skills) come from ``spec.protocol``.
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 
 import jax
 import numpy as np
@@ -36,13 +49,16 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 from sags_brax import batched
+from sags_brax.errors import InputError
 from sags_brax.skills import sample_skills
 
 FORMATS = ("png", "pdf")
 DPI = 100
-ARENA = 1.0
+PAD = 1.06  # axes limits: the arena (or the data) plus 6%
 
-# Fig. 6 targets: 8 points on a circle of radius 0.6; Fig. 7: a 5-waypoint tour.
+# Fig. 6 targets: 8 points on a circle of radius 0.6; Fig. 7: a 5-waypoint tour. Both in
+# units of the arena's half-side (Amoeba's [-1, 1]^2: as written), or of the farthest
+# goal distance for unbounded envs (``default_targets``, ``default_waypoints``).
 DEFAULT_TARGETS = tuple((round(0.6 * math.cos(a), 3), round(0.6 * math.sin(a), 3))
                         for a in np.arange(8) * math.pi / 4)
 DEFAULT_WAYPOINTS = ((0.5, 0.5), (-0.5, 0.6), (-0.6, -0.3), (0.2, -0.6), (0.7, 0.0))
@@ -79,18 +95,64 @@ def _figure(w: float, h: float) -> Figure:
     return Figure(figsize=(w, h), layout="constrained")
 
 
-def _arena(ax, title: str | None = None) -> None:
-    ax.add_patch(Rectangle((-ARENA, -ARENA), 2 * ARENA, 2 * ARENA, fill=False, lw=1.0,
-                           ec="0.3"))
-    lim = ARENA * 1.06
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+def _frame(ax, spec, title: str | None = None, points=()) -> None:
+    """Axes in the env's position plane: the arena box (bounded envs); square limits
+    around ``points`` (arrays ``[..., P]`` of everything drawn) with equal aspect
+    (unbounded); x against the step for a 1-D plane."""
+    names = spec.position_names
+    if spec.position_size == 1:
+        ys = [np.asarray(p, np.float64).reshape(-1) for p in points]
+        if spec.bounds is not None:
+            lo, hi = float(spec.bounds[0][0]), float(spec.bounds[1][0])
+            ax.axhline(lo, color="0.3", lw=1.0)
+            ax.axhline(hi, color="0.3", lw=1.0)
+        else:
+            lo, hi = _span(np.concatenate(ys) if ys else np.zeros(1))
+        mid, half = (lo + hi) / 2, (hi - lo) / 2 * PAD
+        ax.set_ylim(mid - half, mid + half)
+        ax.set_xlabel("step")
+        ax.set_ylabel(names[0])
+    elif spec.bounds is not None:
+        lo, hi = ([float(v) for v in b] for b in spec.bounds)
+        ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False,
+                               lw=1.0, ec="0.3"))
+        for d, set_lim in enumerate((ax.set_xlim, ax.set_ylim)):
+            mid, half = (lo[d] + hi[d]) / 2, (hi[d] - lo[d]) / 2 * PAD
+            set_lim(mid - half, mid + half)
+        ax.set_aspect("equal")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+    else:
+        xy = np.concatenate([np.asarray(p, np.float64).reshape(-1, 2) for p in points]) \
+            if points else np.zeros((1, 2))
+        (x0, x1), (y0, y1) = _span(xy[:, 0]), _span(xy[:, 1])
+        half = max(x1 - x0, y1 - y0) / 2 * PAD
+        ax.set_xlim((x0 + x1) / 2 - half, (x0 + x1) / 2 + half)
+        ax.set_ylim((y0 + y1) / 2 - half, (y0 + y1) / 2 + half)
+        ax.set_aspect("equal")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
     ax.grid(alpha=0.25, lw=0.5)
     if title:
         ax.set_title(title, fontsize=10)
+
+
+def _span(v, least: float = 0.05):
+    """``(lo, hi)`` of the finite values ``v``, at least ``least`` wide."""
+    v = np.asarray(v, np.float64)
+    v = v[np.isfinite(v)]
+    lo, hi = (float(v.min()), float(v.max())) if len(v) else (0.0, 0.0)
+    if hi - lo < least:
+        mid = (lo + hi) / 2
+        lo, hi = mid - least / 2, mid + least / 2
+    return lo, hi
+
+
+def _around(points, radius: float):
+    """The corners of the squares of ``radius`` around points ``[k, P]``: what the
+    arrival circles need to be in view."""
+    p = np.asarray(points, np.float64)
+    return np.concatenate([p - radius, p + radius])
 
 
 def skill_label(w) -> str:
@@ -103,14 +165,36 @@ def skill_label(w) -> str:
     return ", ".join(nz) if nz else "0"
 
 
-def _paths(ax, obs, colors, labels=None, lw=1.2, alpha=0.9, marker_end=True):
-    for k, o in enumerate(obs):
-        xy = o[:, :2]
-        ax.plot(xy[:, 0], xy[:, 1], color=colors[k], lw=lw, alpha=alpha,
+def _xy(p):
+    """What to draw of one path ``[T + 1, P]``: (x, y), or (step, x) for a 1-D plane."""
+    if p.shape[-1] == 1:
+        return np.arange(p.shape[0]), p[:, 0]
+    return p[:, 0], p[:, 1]
+
+
+def _paths(ax, pos, colors, labels=None, lw=1.2, alpha=0.9, marker_end=True):
+    """Paths ``pos [B, T + 1, P]`` (``records["pos"]``), the start as a star."""
+    for k, p in enumerate(pos):
+        xs, ys = _xy(p)
+        ax.plot(xs, ys, color=colors[k], lw=lw, alpha=alpha,
                 label=None if labels is None else labels[k])
         if marker_end:
-            ax.plot(xy[-1, 0], xy[-1, 1], "o", color=colors[k], ms=3.5)
-    ax.plot(obs[0, 0, 0], obs[0, 0, 1], "k*", ms=9, label=None, zorder=5)
+            ax.plot(xs[-1], ys[-1], "o", color=colors[k], ms=3.5)
+    xs, ys = _xy(pos[0, :1])
+    ax.plot(xs[0], ys[0], "k*", ms=9, label=None, zorder=5)
+
+
+def _target(ax, point, radius: float, color, lw: float = 1.5):
+    """A goal of the position plane: its arrival circle, or a band for a 1-D plane."""
+    if len(point) == 1:
+        ax.axhspan(point[0] - radius, point[0] + radius, color=color, alpha=0.15, lw=0)
+        ax.axhline(point[0], color=color, lw=lw, ls="--")
+    else:
+        ax.add_patch(Circle((point[0], point[1]), radius, fill=False, ec=color, lw=lw))
+
+
+def _point_label(point) -> str:
+    return "(" + ", ".join(f"{v:+.2f}" for v in point) + ")"
 
 
 def _colors(cmap_name: str, k: int, lo: float = 0.0, hi: float = 1.0):
@@ -131,16 +215,41 @@ def _steps(agent, steps):
     return agent.config.episode_length if steps is None else int(steps)
 
 
+def _or(value, default):
+    return default if value is None else value
+
+
+def skip_reason(spec, kind: str) -> str | None:
+    """Why figure ``kind`` cannot be drawn for an env of ``spec`` (None: it can)."""
+    if kind == "latent_field" and spec.goal_dims != (0, 1):
+        return (f"{kind}: skipped, {spec.name} with features {spec.feature!r} has no 2-D "
+                "position in its features")
+    if kind in ("planning", "waypoints") and not spec.can_plan:
+        return (f"{kind}: skipped, {spec.name} with features {spec.feature!r} cannot plan "
+                "(its features do not hold the position)")
+    return None
+
+
+def _need_planning(spec, kind: str) -> None:
+    reason = skip_reason(spec, kind)
+    if reason is not None:
+        raise InputError(reason)
+
+
 # ------------------------------------------------------------------ latent fields
 def latent_field(agent, path: str, grid: int = 41, arrows: int = 13, formats=FORMATS,
                  dpi: int = DPI) -> list[str]:
-    """Figs. 1 and 8: each latent dimension ``L_i`` over the (x, y) plane (heading 0) as a
-    heat map, with its gradient ``dL_i / d(x, y)`` as arrows; one panel per skill. Each
-    panel's title gives the coherence of the gradient field (1 = one direction
-    everywhere)."""
+    """Figs. 1 and 8: each latent dimension ``L_i`` over the (x, y) plane (the other
+    features at ``batched.field_base``: at rest, heading 0) as a heat map, with its
+    gradient ``dL_i / d(x, y)`` as arrows; one panel per skill. Each panel's title gives
+    the coherence of the gradient field (1 = one direction everywhere). The plane spans
+    ``batched.extent(spec)`` (the arena). Needs the position as the first two features
+    (else ``InputError``)."""
     from sags_brax.composition import mean_directions
 
+    spec = agent.env.spec
     xy, lat, grads = batched.latent_field(agent, grid)
+    lim = batched.extent(spec)
     n = lat.shape[-1]
     cols = min(n, 4)
     rows = math.ceil(n / cols)
@@ -154,15 +263,15 @@ def latent_field(agent, path: str, grid: int = 41, arrows: int = 13, formats=FOR
         if i >= n:
             ax.set_axis_off()
             continue
-        im = ax.imshow(lat[..., i], origin="lower", extent=(-1, 1, -1, 1), cmap="viridis",
-                       interpolation="bilinear")
+        im = ax.imshow(lat[..., i], origin="lower", extent=(-lim, lim, -lim, lim),
+                       cmap="viridis", interpolation="bilinear")
         g = grads[sel, sel, i]
         ax.quiver(xy[sel, sel, 0], xy[sel, sel, 1], g[..., 0], g[..., 1], color="white",
                   angles="xy", pivot="mid", width=0.006, alpha=0.9)
         ax.set_title(f"L{i}  (gradient coherence {coh[i]:.2f})", fontsize=9)
         ax.set_aspect("equal")
-        ax.set_xlabel("x", fontsize=8)
-        ax.set_ylabel("y", fontsize=8)
+        ax.set_xlabel(spec.feature_names[0], fontsize=8)
+        ax.set_ylabel(spec.feature_names[1], fontsize=8)
         ax.tick_params(labelsize=7)
         fig.colorbar(im, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
     fig.suptitle(f"Latent space projected onto the (x, y) plane, n = {n}", fontsize=11)
@@ -180,18 +289,51 @@ def default_skills(n: int) -> np.ndarray:
     return np.stack(ws)
 
 
-def skill_paths(agent, path: str, skills=None, steps: int | None = None, alpha: float = 0.01,
-                seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
-    """Fig. 2: paths from the origin for chosen skills ``w = A * C`` (``[k, n]``, default
-    ``default_skills``); the legend is ``A * C``."""
+def _scaled(spec, points) -> np.ndarray:
+    """Points given in units of the arena's half-side (``[-1, 1]^P``) in the env's plane:
+    mapped into the arena box (bounded envs), or scaled by half of ``batched.extent``
+    (the farthest goal distance) for unbounded ones. Only the first P coordinates."""
+    p = np.asarray(points, np.float64)[:, :spec.position_size]
+    if spec.bounds is not None:
+        lo, hi = (np.asarray(b, np.float64) for b in spec.bounds)
+        mid, out = (lo + hi) / 2, p * (hi - lo) / 2
+        # an arena centred at 0 adds nothing (keeping a -0.0 target's label "-0.00")
+        return (out + mid if np.any(mid) else out).astype(np.float32)
+    return (p * batched.extent(spec) / 2).astype(np.float32)
+
+
+def default_targets(spec, seed: int = 0) -> np.ndarray:
+    """Fig. 6's targets ``[k, P]``: ``DEFAULT_TARGETS`` in the arena (bounded 2-D envs),
+    else goals drawn by the env's protocol (``spec.sample_goals``)."""
+    if spec.bounds is not None and spec.position_size == 2:
+        return _scaled(spec, DEFAULT_TARGETS)
+    return np.asarray(spec.sample_goals(jax.random.PRNGKey(seed),
+                                        (len(DEFAULT_TARGETS),)), np.float32)
+
+
+def default_waypoints(spec) -> np.ndarray:
+    """Fig. 7's tour ``[k, P]``: ``DEFAULT_WAYPOINTS`` in the env's plane (``_scaled``)."""
+    return _scaled(spec, DEFAULT_WAYPOINTS)
+
+
+def skill_paths(agent, path: str, skills=None, steps: int | None = None,
+                alpha: float | None = None, seed: int = 0, formats=FORMATS,
+                dpi: int = DPI) -> list[str]:
+    """Fig. 2: paths from the start for chosen skills ``w = A * C`` (``[k, n]``, default
+    ``default_skills``) at ``alpha`` (default the protocol's coverage temperature: 0.01
+    on Amoeba); the legend is ``A * C``."""
+    spec = agent.env.spec
+    alpha = _or(alpha, spec.protocol.coverage_alpha)
     w = default_skills(agent.skills) if skills is None else np.asarray(skills, np.float32)
-    obs = batched.rollouts(agent, w, _steps(agent, steps), alpha, jax.random.PRNGKey(seed))
+    pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
+                           jax.random.PRNGKey(seed))["pos"]
     fig = _figure(*SIZES["skill_paths"])
     ax = fig.subplots()
     cmap = "tab10" if len(w) <= 10 else "tab20"
     colors = _colors(cmap, len(w), 0.0, 1.0) if len(w) > 1 else ["C0"]
-    _paths(ax, obs, colors, [skill_label(v) for v in w])
-    _arena(ax, f"Paths for chosen skills, n = {agent.skills} (alpha = {alpha:g})")
+    _paths(ax, pos, colors, [skill_label(v) for v in w])
+    _frame(ax, spec, f"Paths for chosen skills, n = {agent.skills} (alpha = {alpha:g})",
+           [pos])
     _legend(ax)
     return save(fig, path, formats, dpi)
 
@@ -206,70 +348,97 @@ def interpolation_paths(agent, path: str, i: int = 0, j: int = 1, ci: float = 1.
     from sags_brax.composition import interpolation_weights
 
     _, w = interpolation_weights(agent.skills, i, j, ci, cj, points)
-    obs = batched.rollouts(agent, w, _steps(agent, steps), alpha, jax.random.PRNGKey(seed))
+    pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
+                           jax.random.PRNGKey(seed))["pos"]
     fig = _figure(*SIZES["interpolation"])
     ax = fig.subplots()
-    _paths(ax, obs, _colors("coolwarm", points), [skill_label(v) for v in w])
+    _paths(ax, pos, _colors("coolwarm", points), [skill_label(v) for v in w])
     how = "greedy" if alpha == 0 else f"alpha = {alpha:g}"
-    _arena(ax, f"Interpolating attention from skill {i} to skill {j}, n = {agent.skills} "
-               f"({how})")
+    _frame(ax, agent.env.spec, f"Interpolating attention from skill {i} to skill {j}, "
+           f"n = {agent.skills} ({how})", [pos])
     _legend(ax)
     return save(fig, path, formats, dpi)
 
 
-def random_skill_paths(agent, path: str, count: int = 64, steps: int | None = None,
-                       alpha: float = 0.01, seed: int = 0, attention: str = "exp",
-                       formats=FORMATS, dpi: int = DPI) -> list[str]:
-    """Fig. 4: paths of ``count`` random skills (C uniform +-1, A ~ Exp(1) normalised),
-    with the fraction of the 20 x 20 cells they visit."""
-    from sags_brax.evaluation import coverage_fraction
-
+def random_skill_paths(agent, path: str, count: int | None = None,
+                       steps: int | None = None, alpha: float | None = None, seed: int = 0,
+                       attention: str = "exp", formats=FORMATS, dpi: int = DPI) -> list[str]:
+    """Fig. 4: paths of ``count`` random skills (C uniform +-1, A ~ Exp(1) normalised;
+    default count and ``alpha``: the protocol's, 64 and 0.01 on Amoeba), with their
+    coverage (``spec.coverage``: the fraction of Amoeba's 20 x 20 cells, or the number of
+    cells visited in an unbounded env)."""
+    spec = agent.env.spec
+    count = int(_or(count, spec.protocol.coverage_skills))
+    alpha = _or(alpha, spec.protocol.coverage_alpha)
     k_z, k_run = jax.random.split(jax.random.PRNGKey(seed))
     a, c = sample_skills(k_z, count, agent.skills, attention)
-    obs = batched.rollouts(agent, np.asarray(a * c), _steps(agent, steps), alpha, k_run)
+    pos = batched.rollouts(agent, np.asarray(a * c), _steps(agent, steps), alpha,
+                           k_run)["pos"]
     fig = _figure(*SIZES["random_skills"])
     ax = fig.subplots()
-    _paths(ax, obs, _colors("hsv", count, 0.0, 0.95), lw=0.9, alpha=0.75, marker_end=False)
-    cov = coverage_fraction(obs[..., :2])
-    _arena(ax, f"{count} random skills, n = {agent.skills} (alpha = {alpha:g}); "
-               f"coverage {cov:.2f}")
+    _paths(ax, pos, _colors("hsv", count, 0.0, 0.95), lw=0.9, alpha=0.75, marker_end=False)
+    cov = spec.coverage(pos)
+    cov_text = (f"coverage {cov['coverage']:.2f}" if spec.bounds is not None else
+                f"{cov['coverage_cells']} cells of side {spec.protocol.cell:g}")
+    _frame(ax, spec, f"{count} random skills, n = {agent.skills} (alpha = {alpha:g}); "
+           f"{cov_text}", [pos])
     return save(fig, path, formats, dpi)
 
 
-def planning_paths(agent, path: str, targets=DEFAULT_TARGETS, max_steps: int = 400,
-                   alpha: float = 0.01, radius: float = 0.05, rule: str = "direction",
-                   seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
-    """Fig. 6: closed-loop planning (Algorithm 2) from the origin to each target (circles
-    of the arrival radius), a fresh start for each, ``max_steps`` steps at ``alpha``."""
-    tg = np.asarray(targets, np.float32).reshape(-1, 2)
-    obs, reached = batched.plans(agent, tg[:, None], max_steps, alpha, radius, rule,
-                                 jax.random.PRNGKey(seed))
+def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
+                   alpha: float | None = None, radius: float | None = None,
+                   rule: str = "direction", seed: int = 0, formats=FORMATS,
+                   dpi: int = DPI) -> list[str]:
+    """Fig. 6: closed-loop planning (Algorithm 2) from the start to each target (``[k, P]``
+    points of the position plane, default ``default_targets``; circles of the arrival
+    radius), a fresh start for each, ``max_steps`` steps at ``alpha`` (defaults: the
+    protocol's, 400 steps, alpha 0.01 and radius 0.05 on Amoeba)."""
+    spec = agent.env.spec
+    _need_planning(spec, "planning")
+    proto = spec.protocol
+    max_steps = int(_or(max_steps, proto.goal_steps))
+    alpha, radius = _or(alpha, proto.plan_alpha), _or(radius, proto.radius)
+    tg = default_targets(spec, seed) if targets is None else spec.check_points(targets,
+                                                                               "target")
+    recs, reached = batched.plans(agent, tg[:, None], max_steps, alpha, radius, rule,
+                                  jax.random.PRNGKey(seed))
+    pos = recs["pos"]
     fig = _figure(*SIZES["planning"])
     ax = fig.subplots()
     colors = _colors("tab10", len(tg)) if len(tg) <= 10 else _colors("hsv", len(tg), 0, .95)
-    final = np.linalg.norm(obs[:, -1, :2] - tg, axis=-1)
-    labels = [f"({x:+.2f}, {y:+.2f}): " + (f"hit at {r}" if r >= 0 else "miss") +
-              (", stays" if d < radius else "") for (x, y), r, d in
+    final = np.linalg.norm(pos[:, -1] - tg, axis=-1)
+    labels = [f"{_point_label(p)}: " + (f"hit at {r}" if r >= 0 else "miss") +
+              (", stays" if d < radius else "") for p, r, d in
               zip(tg, reached[:, 0], final, strict=True)]
-    _paths(ax, obs, colors, labels)
-    for k, (x, y) in enumerate(tg):
-        ax.add_patch(Circle((x, y), radius, fill=False, ec=colors[k], lw=1.5))
+    _paths(ax, pos, colors, labels)
+    for k, p in enumerate(tg):
+        _target(ax, p, radius, colors[k])
     hit = int(np.sum(reached[:, 0] >= 0))
-    _arena(ax, f"Planning to targets, n = {agent.skills} (alpha = {alpha:g}): "
-               f"{hit}/{len(tg)} reached, {int(np.sum(final < radius))} there at the end")
+    _frame(ax, spec, f"Planning to targets, n = {agent.skills} (alpha = {alpha:g}): "
+           f"{hit}/{len(tg)} reached, {int(np.sum(final < radius))} there at the end",
+           [pos, _around(tg, radius)])
     _legend(ax, "target")
     return save(fig, path, formats, dpi)
 
 
-def waypoint_path(agent, path: str, waypoints=DEFAULT_WAYPOINTS, max_steps: int = 1000,
-                  alpha: float = 0.01, radius: float = 0.05, rule: str = "direction",
-                  seed: int = 0, formats=FORMATS, dpi: int = DPI) -> list[str]:
-    """Fig. 7: closed-loop planning along ``waypoints`` (numbered circles); the path is
-    coloured by time."""
-    wp = np.asarray(waypoints, np.float32).reshape(-1, 2)
-    obs, reached = batched.plans(agent, wp[None], max_steps, alpha, radius, rule,
-                                 jax.random.PRNGKey(seed))
-    xy, reached = obs[0, :, :2], reached[0]
+def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
+                  alpha: float | None = None, radius: float | None = None,
+                  rule: str = "direction", seed: int = 0, formats=FORMATS,
+                  dpi: int = DPI) -> list[str]:
+    """Fig. 7: closed-loop planning along ``waypoints`` (``[k, P]``, default
+    ``default_waypoints``; numbered circles); the path is coloured by time. ``alpha`` and
+    ``radius`` default to the protocol's (0.01 and 0.05 on Amoeba)."""
+    spec = agent.env.spec
+    _need_planning(spec, "waypoints")
+    alpha = _or(alpha, spec.protocol.plan_alpha)
+    radius = _or(radius, spec.protocol.radius)
+    wp = default_waypoints(spec) if waypoints is None else spec.check_points(waypoints,
+                                                                             "waypoint")
+    recs, reached = batched.plans(agent, wp[None], max_steps, alpha, radius, rule,
+                                  jax.random.PRNGKey(seed))
+    pos, reached = recs["pos"][0], reached[0]
+    xs, ys = _xy(pos)
+    xy = np.stack([xs, ys], axis=-1)
     fig = _figure(*SIZES["waypoints"])
     ax = fig.subplots()
     seg = np.stack([xy[:-1], xy[1:]], axis=1)
@@ -277,17 +446,19 @@ def waypoint_path(agent, path: str, waypoints=DEFAULT_WAYPOINTS, max_steps: int 
     lc.set_array(np.arange(len(seg)))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, shrink=0.8, label="step")
-    ax.plot(0, 0, "k*", ms=9)
-    for k, (x, y) in enumerate(wp):
+    ax.plot(xy[0, 0], xy[0, 1], "k*", ms=9)
+    for k, p in enumerate(wp):
         ok = reached[k] >= 0
-        ax.add_patch(Circle((x, y), radius, fill=False, ec="tab:red" if not ok else "k", lw=1.5))
-        ax.annotate(f"{k + 1}" + (f" @{reached[k]}" if ok else " (missed)"), (x, y),
+        _target(ax, p, radius, "tab:red" if not ok else "k")
+        at = (p[0], p[1]) if len(p) == 2 else (reached[k] if ok else 0, p[0])
+        ax.annotate(f"{k + 1}" + (f" @{reached[k]}" if ok else " (missed)"), at,
                     xytext=(6, 6), textcoords="offset points", fontsize=8)
+    if spec.position_size == 1:
+        ax.set_xlim(0, len(pos) - 1)
     done = int(np.sum(reached >= 0))
-    _arena(ax, f"Following {len(wp)} waypoints, n = {agent.skills} (alpha = {alpha:g}): "
-               f"{done}/{len(wp)} reached")
+    _frame(ax, spec, f"Following {len(wp)} waypoints, n = {agent.skills} (alpha = "
+           f"{alpha:g}): {done}/{len(wp)} reached", [pos, _around(wp, radius)])
     return save(fig, path, formats, dpi)
-
 
 # ----------------------------------------------------------------- training curves
 def read_metrics(run_dir: str) -> list[dict]:
@@ -364,7 +535,7 @@ def figure_name(kind: str, n: int) -> str:
              "waypoints": "fig7_waypoints",
              "training_curves": "training_curves"}
     if kind not in stems:
-        raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(stems)}")
+        raise InputError(f"unknown figure kind {kind!r}; allowed: {', '.join(stems)}")
     return f"{stems[kind]}_n{n}"
 
 
@@ -374,26 +545,37 @@ FIGURE_KINDS = ("latent_field", "skill_paths", "interpolation", "random_skills",
 
 def paper_figures(agent, out_dir: str, metrics=None, kinds=FIGURE_KINDS, seed: int = 0,
                   formats=FORMATS, dpi: int = DPI, progress=None,
-                  options=None) -> dict[str, list[str]]:
+                  options=None, note=None) -> dict[str, list[str]]:
     """Draw every figure kind for ``agent`` into ``out_dir``; ``metrics`` (records or a
     run directory) for the training curves, which are skipped without them. ``options``:
     ``{kind: {keyword: value}}`` passed on to that kind's function (e.g.
     ``{"waypoints": {"max_steps": 600}}``). Returns ``{kind: paths}``. ``progress(kind)``
-    is called before each figure if given."""
+    is called before each figure if given. Kinds the env cannot have (``skip_reason``:
+    latent fields without a 2-D position in the features, planning without a position
+    to plan to) are skipped with a one-line ``note(text)`` (default: printed to stderr)."""
     n = agent.skills
+    spec = agent.env.spec
     fns = {"latent_field": latent_field, "skill_paths": skill_paths,
            "interpolation": interpolation_paths, "random_skills": random_skill_paths,
            "planning": planning_paths, "waypoints": waypoint_path}
     options = options or {}
     bad = sorted(set(options) - set(FIGURE_KINDS))
     if bad:
-        raise ValueError(f"options for unknown figure kinds {bad}; allowed: "
+        raise InputError(f"options for unknown figure kinds {bad}; allowed: "
                          f"{', '.join(FIGURE_KINDS)}")
+    if note is None:
+        def note(text):
+            print(text, file=sys.stderr)
     out = {}
     for kind in kinds:
         if kind not in FIGURE_KINDS:
-            raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(FIGURE_KINDS)}")
+            raise InputError(f"unknown figure kind {kind!r}; allowed: "
+                             f"{', '.join(FIGURE_KINDS)}")
         if (kind == "training_curves" and not metrics) or (kind == "interpolation" and n < 2):
+            continue
+        reason = skip_reason(spec, kind)
+        if reason is not None:
+            note(reason)
             continue
         if progress is not None:
             progress(kind)

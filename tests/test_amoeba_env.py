@@ -113,12 +113,38 @@ def test_brax_training_wrappers_run_it():
     np.testing.assert_allclose(s.obs[:, 0], 0.04, atol=1e-6)
 
 
-@pytest.mark.slow
-def test_brax_ppo_trains_on_it_unchanged():
+def run_brax_ppo(env, num_timesteps=512, episode_length=16):
+    """Brax's own PPO on ``env`` as it is, tiny: returns ``(steps reported to progress_fn,
+    final metrics, a deterministic policy)``. 8 envs x 4 unroll steps = 32 env steps per
+    training step, so 512 steps are 16 training steps."""
     from brax.training.agents.ppo import train as ppo
 
-    _, params, metrics = ppo.train(
-        environment=Amoeba(), num_timesteps=512, episode_length=16, num_envs=8,
-        batch_size=8, num_minibatches=1, unroll_length=4, num_evals=1, seed=0,
-        num_updates_per_batch=1)
-    assert params is not None
+    reported = []
+    make_policy, params, metrics = ppo.train(
+        environment=env, num_timesteps=num_timesteps, episode_length=episode_length,
+        num_envs=8, batch_size=8, num_minibatches=1, unroll_length=4, num_evals=1, seed=0,
+        num_updates_per_batch=1, progress_fn=lambda step, m: reported.append((step, m)))
+    return reported, metrics, make_policy(params, deterministic=True)
+
+
+def check_brax_ppo_run(env, reported, metrics, policy, num_timesteps=512, episode_length=16):
+    assert [s for s, _ in reported] and reported[-1][1] is metrics
+    steps = reported[-1][0]
+    # every env step it was asked for, and at most one training step (32) more
+    assert num_timesteps <= steps < num_timesteps + 32
+    for k in ("training/total_loss", "training/policy_loss", "training/v_loss",
+              "eval/episode_reward", "eval/avg_episode_length"):
+        assert k in metrics, sorted(metrics)             # it trained, then evaluated
+    bad = {k: v for k, v in metrics.items() if not np.all(np.isfinite(np.asarray(v)))}
+    assert not bad
+    assert float(metrics["eval/episode_reward"]) == 0.0  # reward 0, as the spec says
+    assert float(metrics["eval/avg_episode_length"]) == episode_length  # never done
+    action, _ = policy(env.reset(jax.random.PRNGKey(0)).obs, jax.random.PRNGKey(1))
+    assert action.shape == (env.action_size,)
+    assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
+
+
+@pytest.mark.slow
+def test_brax_ppo_trains_on_it_unchanged():
+    env = Amoeba()
+    check_brax_ppo_run(env, *run_brax_ppo(env))

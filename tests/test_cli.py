@@ -1,6 +1,7 @@
 """The CLI: bad input gets one clear line and a non-zero exit, never a traceback."""
 
 import json
+import math
 import os
 
 import pytest
@@ -50,7 +51,7 @@ def test_plan_and_eval_work(capsys, tiny_run, tmp_path):
     assert code == 0
     res = json.loads(out)
     assert res["steps"] == 20 and isinstance(res["arrived"], bool)
-    assert len(json.load(open(tmp_path / "p.json"))["xy"]) == 21
+    assert len(json.load(open(tmp_path / "p.json"))["positions"]) == 21
     code, out, _ = run_cli(capsys, "plan", "--run", tiny_run, "--waypoints",
                            "0.1,0.1 -0.2,0.3", "--max-steps", "10")
     assert code == 0 and json.loads(out)["steps"] == 10
@@ -65,3 +66,150 @@ def test_train_help_documents_every_field(capsys):
     for name, value in Config().to_dict().items():
         if name != "version":
             assert name in out and repr(value) in out
+
+
+def assert_one_line_error(code, err, *parts):
+    """Exit code 2, one ``sags-brax: error:`` line holding every part, no traceback."""
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sags-brax: error: "), err
+    for part in parts:
+        assert part in lines[0], (part, lines[0])
+
+
+# The run does not exist: a message about the flag shows it was checked before loading.
+@pytest.mark.parametrize("argv, message", [
+    (["plan", "--goal", "0.1,0.1", "--max-steps", "-1"],
+     "--max-steps -1 is out of range; allowed: an integer >= 1"),
+    (["plan", "--goal", "0.1,0.1", "--max-steps", "0"],
+     "--max-steps 0 is out of range; allowed: an integer >= 1"),
+    (["plan", "--goal", "0.1,0.1", "--alpha", "-1"],
+     "--alpha -1.0 is out of range; allowed: a finite number >= 0"),
+    (["plan", "--goal", "0.1,0.1", "--alpha", "inf"],
+     "--alpha inf is out of range; allowed: a finite number >= 0"),
+    (["plan", "--goal", "0.1,0.1", "--radius", "0"],
+     "--radius 0.0 is out of range; allowed: a finite number > 0"),
+    (["plan", "--goal", "0.1,0.1", "--radius", "nan"],
+     "--radius nan is out of range; allowed: a finite number > 0"),
+    (["plan", "--goal", "0.1,0.1", "--radius", "-0.5"],
+     "--radius -0.5 is out of range; allowed: a finite number > 0"),
+    (["render", "--steps", "0"], "--steps 0 is out of range; allowed: an integer >= 1"),
+    (["render", "--alpha", "-1"], "--alpha -1.0 is out of range; allowed: a finite number >= 0"),
+    (["render", "--radius", "nan"], "--radius nan is out of range; allowed: a finite number > 0"),
+])
+def test_bad_plan_and_render_flags_before_loading(capsys, tmp_path, argv, message):
+    code, out, err = run_cli(capsys, argv[0], "--run", str(tmp_path / "nowhere"), *argv[1:])
+    assert_one_line_error(code, err, message)
+    assert out == ""
+
+
+@pytest.mark.parametrize("flags", [["--set", "lr=0.01"], ["--config", "c.json"],
+                                   ["--env", "amoeba"], ["--skills", "2"], ["--seed", "0"]])
+def test_resume_refuses_config_flags(capsys, tmp_path, tiny_run, flags):
+    before = open(os.path.join(tiny_run, "config.json")).read()
+    code, _, err = run_cli(capsys, "train", "--resume", tiny_run, "--quiet", *flags)
+    assert_one_line_error(code, err, f"{flags[0]} cannot be used with --resume",
+                          f"keeps the config saved in {tiny_run}")
+    assert open(os.path.join(tiny_run, "config.json")).read() == before
+
+
+def copy_run(src, dst):
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("tb"))
+    return str(dst)
+
+
+def test_resume_refuses_fewer_iterations_than_done(capsys, tmp_path, tiny_run):
+    run = copy_run(tiny_run, tmp_path / "r")    # 2 iterations done
+    before = open(os.path.join(run, "config.json")).read()
+    ckpts = sorted(os.listdir(os.path.join(run, "checkpoints")))
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--iterations", "1", "--quiet")
+    assert_one_line_error(code, err, "iterations 1", "already done 2 iterations")
+    assert open(os.path.join(run, "config.json")).read() == before
+    assert sorted(os.listdir(os.path.join(run, "checkpoints"))) == ckpts
+
+
+def test_resume_with_more_iterations_extends_the_run(capsys, tmp_path, tiny_run):
+    run = copy_run(tiny_run, tmp_path / "r")    # 2 iterations done of 2
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--iterations", "3", "--quiet",
+                           "--no-eval")
+    assert code == 0, err
+    assert f"resuming {run}: iterations 2 -> 3" in err
+    assert json.load(open(os.path.join(run, "config.json")))["iterations"] == 3
+    its = [json.loads(line)["iteration"] for line in open(os.path.join(run, "metrics.jsonl"))]
+    assert its == [1, 2, 3]
+    assert sorted(os.listdir(os.path.join(run, "checkpoints")))[-1] == "ckpt_00000003.msgpack"
+    # the same count again: nothing left to do, nothing changed
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--iterations", "3", "--quiet",
+                           "--no-eval")
+    assert code == 0, err
+    assert "->" not in err
+    its = [json.loads(line)["iteration"] for line in open(os.path.join(run, "metrics.jsonl"))]
+    assert its == [1, 2, 3]
+
+
+def test_internal_value_error_is_not_called_a_user_error(capsys, monkeypatch):
+    import sags_brax.cli as cli
+    from sags_brax.errors import InputError
+
+    def bug(args):
+        raise ValueError("an internal bug")
+
+    monkeypatch.setattr(cli, "cmd_eval", bug)
+    with pytest.raises(ValueError, match="an internal bug"):
+        main(["eval", "--run", "anywhere"])
+    assert "sags-brax: error" not in capsys.readouterr().err
+
+    def bad_input(args):
+        raise InputError("a bad value")
+
+    monkeypatch.setattr(cli, "cmd_eval", bad_input)
+    code, _, err = run_cli(capsys, "eval", "--run", "anywhere")
+    assert_one_line_error(code, err, "a bad value")
+
+
+def test_every_input_error_class_is_an_input_error():
+    from sags_brax.checkpoint import CheckpointError
+    from sags_brax.cli import UsageError
+    from sags_brax.config import ConfigError
+    from sags_brax.errors import InputError
+    from sags_brax.runner import DivergenceError, RunDirError
+
+    for cls in (UsageError, ConfigError, CheckpointError, RunDirError):
+        assert issubclass(cls, InputError), cls
+    assert not issubclass(DivergenceError, InputError)
+
+
+EVAL_KEYS = ("log_q", "coverage", "goal_hit", "goal_end", "goal_dist", "goal_steps",
+             "waypoint_done")
+
+
+def test_eval_writes_its_metrics(capsys, tmp_path):
+    run = str(tmp_path / "r")
+    code, _, err = run_cli(capsys, "train", "--out", run, "--skills", "2", "--iterations", "1",
+                           "--no-eval", "--quiet", "--set", "num_envs=8",
+                           "--set", "episode_length=50", "--set", "buffer_size=800",
+                           "--set", "q_updates=10", "--set", "batch_size=32",
+                           "--set", "encoder_batch_size=50")
+    assert code == 0, err
+    code, out, err = run_cli(capsys, "eval", "--run", run, "--seed", "3")
+    assert code == 0, err
+    ev = json.load(open(os.path.join(run, "eval_seed3.json")))
+    for k in EVAL_KEYS:
+        assert isinstance(ev[k], float) and math.isfinite(ev[k]), (k, ev[k])
+    assert ev["seed"] == 3
+    assert 0 < ev["coverage"] <= 1      # every rollout starts in a cell: never 0
+    for k in ("goal_hit", "goal_end", "waypoint_done"):
+        assert 0 <= ev[k] <= 1, (k, ev[k])
+    assert ev["goal_end"] <= ev["goal_hit"]   # ending on a goal is hitting it
+    assert ev["goal_dist"] >= 0
+    steps = ev["protocol"]["goal_steps"]
+    assert 0 <= ev["goal_steps"] <= steps
+    if ev["goal_hit"] == 0:            # every miss counts the whole budget
+        assert ev["goal_steps"] == steps
+    # stdout: the same metrics, without the protocol
+    printed = json.loads(out)
+    assert "protocol" not in printed
+    assert printed == {k: v for k, v in ev.items() if k != "protocol"}

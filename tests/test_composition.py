@@ -19,7 +19,7 @@ GRID = np.stack(np.meshgrid(np.linspace(-1, 1, 7), np.linspace(-1, 1, 7)), -1).r
 
 def grads_of(fn):
     """Latents and (x, y) gradients of a hand-built encoder on obs [x, y, 1, 0]."""
-    lat, g = batched.latent_gradients(fn, GRID, 4)
+    lat, g = batched.latent_gradients(fn, GRID, jnp.asarray([0.0, 0.0, 1.0, 0.0]))
     return np.asarray(lat), np.asarray(g)
 
 
@@ -121,7 +121,9 @@ def test_the_long_way_round_is_not_monotone():
     s = cp.composition_score(disp_from(np.linspace(0, -270, 11)))
     assert s["arc_deg"] == pytest.approx(90.0)
     assert s["monotone_fraction"] == 0.0
-    assert s["mean_error_deg"] > 90
+    # by hand: heading -27 k against the expected 9 k is 36 k degrees off, wrapped to
+    # [0, 180]: 36, 72, 108, 144, 180, 144, 108, 72, 36 over the 9 interior points -> 100
+    assert s["mean_error_deg"] == pytest.approx(100.0, abs=1e-6)
 
 
 def test_error_against_the_linear_arc():
@@ -179,14 +181,14 @@ class SteeringAgent(Agent):
     (to the nearest 9 degrees the Amoeba can turn to), then drives straight; its encoder
     is L(s) = (x, y), so the gradients are the x and y axes."""
 
-    def policy(self, q_params=None, enc_params=None):
-        def q_fn(obs, w):
+    def policy(self, policy_params=None, enc_params=None):
+        def act(obs, w, key, temperature):
             err = cp_wrap(jnp.arctan2(w[1], w[0]) - jnp.arctan2(obs[3], obs[2]))
             turn = jnp.where(err > TURN_STEP / 2, 1, jnp.where(err < -TURN_STEP / 2, -1, 0))
             move = jnp.where(turn == 0, 1, 0)
-            return 10.0 * jax.nn.one_hot((move + 1) * 3 + (turn + 1), 9)
+            return jnp.stack([move, turn]).astype(jnp.float32)   # (move, turn)
 
-        return Policy(self.env, self.table, q_fn, lambda obs: obs[..., :2])
+        return Policy(self.env, act, lambda feat: feat[..., :2])
 
 
 def cp_wrap(a):
@@ -204,12 +206,20 @@ def test_hand_built_agent_composes_as_predicted(steering):
     res = cp.agent_composition(steering, points=11, steps=50)
     assert res["scored"] == 4 and res["ambiguous"] == 0
     assert res["monotone_fraction"] == 1.0
-    t = np.linspace(0, 1, 11)[1:-1]
-    # heading atan2(t, 1 - t) against the linear 90 t, up to the 9-degree turn grid
-    want = np.mean(np.abs(np.degrees(np.arctan2(t, 1 - t)) - 90 * t))
-    assert res["mean_error_deg"] == pytest.approx(want, abs=4.5)
+    # By hand: w(t) = ((1 - t), t) asks for the heading atan2(t, 1 - t) = 6.3, 14.0, 23.2,
+    # 33.7, 45, 56.3, 66.8, 76.0, 83.7 degrees at t = 0.1 ... 0.9; the agent turns in
+    # 9-degree steps until within 4.5 degrees of it, so it drives at 9, 18, ..., 81: exactly
+    # the linear 90 t. The error is 0 (each wanted heading is > 0.5 degrees from a tie).
+    grid = 9.0 * np.arange(11)
+    assert res["mean_error_deg"] == pytest.approx(0.0, abs=1e-2)
     for case in res["cases"]:
         assert abs(case["arc_deg"]) == pytest.approx(90.0, abs=1e-3)
+        assert case["mean_error_deg"] == pytest.approx(0.0, abs=1e-2)
+        h0 = 0.0 if case["ci"] > 0 else 180.0                 # +-e_0: heading 0 or 180
+        turn = 1.0 if (case["ci"] > 0) == (case["cj"] > 0) else -1.0   # towards +-e_1
+        want = h0 + turn * grid
+        got = np.asarray(case["headings_deg"])
+        np.testing.assert_allclose(cp.wrap_angle(np.radians(got - want)), 0.0, atol=1e-3)
 
 
 def test_hand_built_agent_geometry(steering):
@@ -228,9 +238,9 @@ class CurvedAgent(SteeringAgent):
     """The steering policy with the encoder L = (x, y + x^2 / 2): grad L0 = (1, 0) and
     grad L1 = (x, 1), at right angles on x = 0 and 45 degrees apart on x = +-1."""
 
-    def policy(self, q_params=None, enc_params=None):
+    def policy(self, policy_params=None, enc_params=None):
         pol = super().policy()
-        return Policy(pol.env, pol.table, pol.q_fn, lambda obs: jnp.stack(
+        return Policy(pol.env, pol.act, lambda obs: jnp.stack(
             [obs[..., 0], obs[..., 1] + 0.5 * obs[..., 0] ** 2], axis=-1))
 
 
@@ -253,12 +263,41 @@ def test_gradient_angles_of_a_curved_field():
 def test_untrained_agent_wrappers_run():
     from conftest import tiny_config
 
-    from sags_brax.train import make_train
+    from sags_brax.train import init_networks, make_env, make_networks
 
     cfg = tiny_config(skills=3)
-    st = make_train(cfg)[0](jax.random.PRNGKey(0))
-    agent = Agent(cfg, st.q_params, st.enc_params)
+    env = make_env(cfg)
+    nets = make_networks(cfg, env)
+    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
+    agent = Agent(cfg, nets.learner.policy_params(state), enc, env)
     res = cp.agent_composition(agent, points=5, steps=10)
     assert res["scored"] + res["ambiguous"] == 3 * 4 and len(res["cases"]) == 12
+    assert res["scored"] == sum(not c["ambiguous"] for c in res["cases"])
+    # every pair of skills with every sign choice, once each
+    assert sorted((c["i"], c["j"], c["ci"], c["cj"]) for c in res["cases"]) == sorted(
+        (i, j, ci, cj) for (i, j) in [(0, 1), (0, 2), (1, 2)] for (ci, cj) in cp.SIGNS)
     al = cp.agent_alignment(agent, steps=10, grid=5)
-    assert len(al["per_skill_deg"]) == 6 and 0 <= al["mean_deg"] <= 180
+    assert len(al["per_skill_deg"]) == 6
+    assert al["mean_deg"] == pytest.approx(np.mean(al["per_skill_deg"]), abs=0.01)
+
+
+class SkewAgent(SteeringAgent):
+    """The steering policy with the encoder L = (x, x + y): the mean gradient directions
+    are (1, 0) and (1, 1) / sqrt 2, while the one-hot skills drive along the axes."""
+
+    def policy(self, policy_params=None, enc_params=None):
+        pol = super().policy()
+        return Policy(pol.env, pol.act, lambda obs: jnp.stack(
+            [obs[..., 0], obs[..., 0] + obs[..., 1]], axis=-1))
+
+
+def test_alignment_of_a_skewed_field():
+    """By hand: w = +e_0 drives along +x, the gradient of L_0 (0 degrees off); w = +e_1
+    turns to 90 degrees and drives along +y, 45 degrees off (1, 1); -e_0 and -e_1 the
+    same, mirrored. In order +e_0, +e_1, -e_0, -e_1: 0, 45, 0, 45 -> mean 22.5."""
+    from sags_brax.config import Config
+
+    agent = SkewAgent(Config(skills=2, hidden_layers=1, hidden_size=8), {}, {})
+    al = cp.agent_alignment(agent, steps=50, grid=5)
+    np.testing.assert_allclose(al["per_skill_deg"], [0.0, 45.0, 0.0, 45.0], atol=0.01)
+    assert al["mean_deg"] == pytest.approx(22.5, abs=0.01)

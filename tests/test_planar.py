@@ -185,3 +185,13 @@ def test_brax_registry_and_wrappers_run_it():
         state = step(state, jnp.ones((2, 2)))
     assert state.obs.shape == (2, 4) and np.all(np.isfinite(np.asarray(state.obs)))
     assert np.asarray(state.info["steps"]).tolist() == [1, 1]
+
+
+@pytest.mark.slow
+def test_brax_ppo_trains_on_it_unchanged():
+    """Brax's own PPO runs on the planar body as registered: every env step it was asked
+    for, finite losses, reward 0 and full-length episodes, a policy acting in [-1, 1]."""
+    from test_amoeba_env import check_brax_ppo_run, run_brax_ppo
+
+    env = sags_brax.make("planar")
+    check_brax_ppo_run(env, *run_brax_ppo(env))

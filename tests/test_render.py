@@ -149,7 +149,7 @@ def _has_pyav():
 
 def test_no_half_written_video_on_error(gl, tmp_path, monkeypatch):
     calls = []
-    real = render._decorate
+    real = render.scene.decorate
 
     def failing(*a, **k):
         calls.append(1)
@@ -157,7 +157,7 @@ def test_no_half_written_video_on_error(gl, tmp_path, monkeypatch):
             raise RuntimeError("boom")
         return real(*a, **k)
 
-    monkeypatch.setattr(render, "_decorate", failing)
+    monkeypatch.setattr(render.scene, "decorate", failing)
     with pytest.raises(RuntimeError, match="boom"):
         render.render_poses([path_poses()], tmp_path / "x.mp4", width=64, height=48)
     assert os.listdir(tmp_path) == []
@@ -165,16 +165,20 @@ def test_no_half_written_video_on_error(gl, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("kwargs,match", [
     (dict(goals=[1.5, 0.0]), r"goal \[1.5, 0.0\] is outside the arena"),
-    (dict(waypoints=[[0.1, 0.2, 0.3]]), "waypoint must be x,y pairs"),
+    (dict(waypoints=[[0.1, 0.2, 0.3]]), r"waypoint must be points of 2 numbers \(x, y\)"),
     (dict(width=321), "width must be an even number"),
     (dict(camera="side"), "unknown camera 'side'; allowed: top, angled"),
     (dict(layout="grid"), "unknown layout 'grid'"),
-    (dict(env="ant"), "no film for env 'ant'"),
+    (dict(radius=-0.1), "radius must be a finite number > 0"),
+    (dict(env="ant"), r"a rollout of ant must be qpos \[T, 15\], got shape \(3, 3\)"),
+    (dict(env="nope"), "unknown env 'nope'"),
 ])
 def test_bad_inputs_give_one_clear_error(kwargs, match):
+    from sags_brax.errors import InputError
+
     with pytest.raises(render.RenderError, match=match) as e:
         render.render_frames([path_poses()[:3]], **kwargs)
-    assert "\n" not in str(e.value)
+    assert "\n" not in str(e.value) and isinstance(e.value, InputError)
 
 
 def test_bad_video_suffix(tmp_path):
@@ -186,16 +190,16 @@ def test_missing_gl_names_backend_and_package(monkeypatch):
     def no_gl(name):
         raise ImportError(f"lib{name.upper()}.so: cannot open shared object file")
 
-    monkeypatch.setattr(render, "_GL", None)
-    monkeypatch.setattr(render, "_USER_GL", "")
-    monkeypatch.setattr(render, "_context_class", no_gl)
+    monkeypatch.setattr(render.gl, "_GL", None)
+    monkeypatch.setattr(render.gl, "_USER_GL", "")
+    monkeypatch.setattr(render.gl, "_context_class", no_gl)
     with pytest.raises(render.RenderError) as e:
         render.gl_backend()
     msg = str(e.value)
     assert "\n" not in msg
     for s in ("MUJOCO_GL=egl", "libegl1", "MUJOCO_GL=osmesa", "libosmesa6", "cannot open"):
         assert s in msg, msg
-    monkeypatch.setattr(render, "_USER_GL", "osmesa")
+    monkeypatch.setattr(render.gl, "_USER_GL", "osmesa")
     with pytest.raises(render.RenderError, match="MUJOCO_GL=osmesa failed") as e:
         render.gl_backend()
     assert "egl" not in str(e.value).replace("osmesa", "")
@@ -204,9 +208,9 @@ def test_missing_gl_names_backend_and_package(monkeypatch):
 def test_cli_missing_gl_prints_one_line(monkeypatch, capsys, tmp_path):
     from sags_brax import cli
 
-    monkeypatch.setattr(render, "_GL", None)
-    monkeypatch.setattr(render, "_USER_GL", "")
-    monkeypatch.setattr(render, "_context_class",
+    monkeypatch.setattr(render.gl, "_GL", None)
+    monkeypatch.setattr(render.gl, "_USER_GL", "")
+    monkeypatch.setattr(render.gl, "_context_class",
                         lambda name: (_ for _ in ()).throw(ImportError("no " + name)))
     rc = cli.main(["render", "--run", str(tmp_path), "--out", str(tmp_path / "a.mp4")])
     err = capsys.readouterr().err.strip()
@@ -217,18 +221,24 @@ def test_cli_missing_gl_prints_one_line(monkeypatch, capsys, tmp_path):
 # ------------------------------------------------------------------ with an agent
 
 
-@pytest.fixture(scope="module")
-def agent():
+def untrained_agent(env: str = "amoeba", **changes):
+    """An agent with freshly initialised networks (no training)."""
     import jax
 
+    import sags_brax
     from sags_brax.agent import Agent
-    from sags_brax.config import Config
-    from sags_brax.train import make_train
+    from sags_brax.train import init_networks, make_env, make_networks
 
-    cfg = Config(skills=2)
-    init, _ = make_train(cfg)
-    st = init(jax.random.PRNGKey(0))
-    return Agent(cfg, st.q_params, st.enc_params)
+    cfg = sags_brax.Config.for_env(env, skills=2, **changes)
+    env = make_env(cfg)
+    nets = make_networks(cfg, env)
+    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
+    return Agent(cfg, nets.learner.policy_params(state), enc, env)
+
+
+@pytest.fixture(scope="module")
+def agent():
+    return untrained_agent("amoeba")
 
 
 def test_render_agent_skills_random_and_goal(gl, agent, tmp_path):
@@ -280,17 +290,128 @@ def test_cli_render_end_to_end(gl, agent, tmp_path, capsys):
         assert err.startswith("sags-brax: error: ")
 
 
-def test_register_film_for_another_env(gl, monkeypatch):
-    """A new env is filmed from its own records through its own qpos map (the hook for
-    Brax suite envs: a model and ``qpos = pipeline_state.q``)."""
-    from sags_brax.envs.planar import load_mj_model
+# ------------------------------------------------------------------ env specs and the suite
 
-    film = render.Film(model=load_mj_model, qpos=lambda rec: rec[[0, 1, 4]],
-                       cameras=("top",), from_obs=None)
-    monkeypatch.setitem(render.FILMS, "custom", film)
-    rec = np.zeros((2, 5))
-    rec[1] = [0.5, 0.0, 9.0, 9.0, 0.0]  # x, y, two unused entries, th
-    fr = render.render_frames([rec], env="custom", width=W, height=H, layout="sequence")
-    got = blue_centroid(fr[1])
-    want = render.world_to_pixel([0.5, 0.0], "top", W, H)
-    assert abs(got[0] - want[0]) < 3 and abs(got[1] - want[1]) < 3
+
+def test_film_a_given_spec(gl):
+    """The low-level API films qpos for any env spec: a name, a spec or an env; the spec's
+    first camera is the default."""
+    import dataclasses
+
+    import sags_brax
+
+    spec = sags_brax.make("planar").spec
+    flipped = dataclasses.replace(spec, render=dataclasses.replace(
+        spec.render, cameras=("angled", "top")))
+    p = path_poses()[:3]
+    by_name = render.render_frames([p], env="planar", width=64, height=48, camera="angled")
+    np.testing.assert_array_equal(render.render_frames([p], env=flipped, width=64, height=48),
+                                  by_name)
+    # records (a dict with qpos and pos) film the same as the qpos array
+    rec = {"qpos": p, "pos": p[:, :2]}
+    np.testing.assert_array_equal(render.render_frames(rec, env=spec, width=64, height=48,
+                                                       camera="angled"), by_name)
+
+
+ANT_CONFIG = dict(hidden_layers=1, hidden_size=16, num_envs=2, episode_length=20,
+                  buffer_size=4000, encoder_batch_size=8, batch_size=8, q_updates=1,
+                  iterations=1)
+
+
+@pytest.fixture(scope="module")
+def ant_env():
+    import sags_brax
+
+    return sags_brax.make("ant")
+
+
+def test_suite_body_filmed_by_tracking_camera(gl, ant_env):
+    """Ant walks (its qpos moved along x) past a goal at 2,0: the camera follows the torso
+    (the torso stays at the centre, the goal disc slides left), the goal turns green once
+    within the arrival radius (1.0), and the frames change."""
+    spec = ant_env.spec
+    assert spec.render.track and spec.render.cameras[0] == "track"
+    model = spec.render.model()
+    T = 16
+    q = np.tile(model.qpos0, (T, 1))
+    q[:, 0] = np.linspace(0.0, 3.0, T)
+    w, h = 160, 120
+    fr = render.render_frames([q], goals=[2.0, 0.0], env=ant_env, width=w, height=h)
+    assert fr.shape == (T, h, w, 3)
+    assert len(np.unique(fr[0].reshape(-1, 3), axis=0)) > 20
+    assert np.abs(fr[0].astype(int) - fr[-1].astype(int)).mean() > 5  # the view moves
+    for t, colour in ((0, is_red), (T - 1, is_green)):
+        r, c = render.world_to_pixel([2.0, 0.0], "track", w, h, env=ant_env, qpos=q[t])
+        assert colour(fr[t, int(round(r)), int(round(c))]), (t, fr[t, int(r), int(c)])
+    c0 = render.world_to_pixel([2.0, 0.0], "track", w, h, env=ant_env, qpos=q[0])[1]
+    c1 = render.world_to_pixel([2.0, 0.0], "track", w, h, env=ant_env, qpos=q[T // 2])[1]
+    assert c1 < c0 - 10  # the goal slides left as the camera follows the body to +x
+    torso = render.world_to_pixel(q[5, :2], "track", w, h, env=ant_env, qpos=q[5], z=q[5, 2])
+    assert np.allclose(torso, (h / 2, w / 2))
+    side = render.render_frames([q[:2]], env=ant_env, width=64, height=48, camera="side")
+    track = render.render_frames([q[:2]], env=ant_env, width=64, height=48)
+    assert side.shape == (2, 48, 64, 3) and not np.array_equal(side[0], track[0])
+
+
+def test_suite_input_errors_are_one_line(ant_env):
+    """Ant's goals are x,y points of the unbounded plane: a 3-number goal, a negative radius
+    or an arena camera are one-line InputErrors; a far goal is fine."""
+    from sags_brax.commands.render import parse_point
+    from sags_brax.errors import InputError
+
+    agent = untrained_agent("ant", **ANT_CONFIG)
+    for kwargs, match in ((dict(goal=[1.0, 2.0, 3.0]),
+                           r"goal must be points of 2 numbers \(x, y\) for ant"),
+                          (dict(goal=[2.0, 0.0], radius=-1.0),
+                           "radius must be a finite number > 0"),
+                          (dict(random=1, camera="top"),
+                           "unknown camera 'top'; allowed: track, side"),
+                          (dict(random=1, start=[1, 2, 3]), "start must be x,y")):
+        with pytest.raises(InputError, match=match) as e:
+            render.render_agent(agent, "/nonexistent/a.mp4", **kwargs)
+        assert "\n" not in str(e.value)
+    with pytest.raises(InputError, match=r"expected x,y \(2 numbers\) for ant"):
+        parse_point("1,2,3", agent.spec)
+    _, goals, _, radius = render.check_request(agent, goal=[100.0, -50.0])
+    assert radius == 1.0 and goals[0].tolist() == [[100.0, -50.0]]
+    with pytest.raises(InputError, match=r"expected x \(1 number\) for halfcheetah"):
+        parse_point("1,2", render.resolve("halfcheetah")[0])
+
+
+@pytest.mark.slow
+def test_render_suite_agent_video(gl, tmp_path, capsys):
+    """A tiny untrained SAGS agent on ant (MJX): two random skills and a goal at 2,0 are
+    filmed into a video whose frames change and are not blank; then the same through
+    ``sags-brax render`` on a run directory (the compiled rollouts are shared)."""
+    import imageio.v3 as iio
+    import jax
+
+    from sags_brax import checkpoint, cli
+    from sags_brax.runner import prepare_run_dir
+    from sags_brax.train import make_train
+
+    agent = untrained_agent("ant", **ANT_CONFIG)
+    out = tmp_path / "ant.mp4"
+    res = render.render_agent(agent, out, random=2, goal=[2.0, 0.0], steps=15, width=64,
+                              height=48)
+    assert len(res["clips"]) == 3 and res["clips"][2].startswith("goal 2,0")
+    assert res["fps"] == 20.0 and (res["width"], res["height"]) == (128, 96)
+    video = iio.imread(out)
+    assert video.shape[0] == res["frames"] == 16
+    assert len(np.unique(video[0].reshape(-1, 3), axis=0)) > 20  # not one colour
+    first = video[0, :48, :64].astype(int)  # a random skill's tile
+    assert max(np.abs(v[:48, :64].astype(int) - first).mean() for v in video[1:]) > 1
+
+    run = str(tmp_path / "run")
+    prepare_run_dir(run, agent.config, force=False)
+    init, _ = make_train(agent.config)
+    checkpoint.save(run, 0, init(jax.random.PRNGKey(0)), keep=1)
+    capsys.readouterr()
+    rc = cli.main(["render", "--run", run, "--out", str(tmp_path / "cli.mp4"), "--random",
+                   "2", "--goal", "2,0", "--steps", "15", "--width", "64", "--height", "48"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert json.loads(cap.out)["frames"] == 16 and "of ant" in cap.err
+    rc = cli.main(["render", "--run", run, "--goal", "1,2,3"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "expected x,y (2 numbers) for ant" in err

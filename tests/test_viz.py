@@ -12,15 +12,18 @@ from conftest import tiny_config
 from sags_brax import viz
 from sags_brax.agent import Agent
 from sags_brax.cli import main
-from sags_brax.train import make_train
+from sags_brax.config import Config
+from sags_brax.train import init_networks, make_env, make_networks
 
 DPI = 40
 
 
-def untrained(skills):
-    cfg = tiny_config(skills=skills)
-    st = make_train(cfg)[0](jax.random.PRNGKey(0))
-    return Agent(cfg, st.q_params, st.enc_params)
+def untrained(skills=None, cfg=None):
+    cfg = tiny_config(skills=skills) if cfg is None else cfg
+    env = make_env(cfg)
+    nets = make_networks(cfg, env)
+    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
+    return Agent(cfg, nets.learner.policy_params(state), enc, env)
 
 
 @pytest.fixture(scope="module")
@@ -67,17 +70,21 @@ def test_latent_field_has_one_panel_per_skill(tmp_path, skills, rows, cols):
 
 def test_latent_field_values_match_the_encoder(agent):
     xy, lat, grads = viz.batched.latent_field(agent, 5)
-    obs = np.concatenate([xy.reshape(-1, 2), np.tile([1.0, 0.0], (25, 1))], -1)
-    np.testing.assert_allclose(lat.reshape(-1, 2), agent.encode(obs), rtol=1e-4, atol=1e-4)
+    feat = np.tile(np.asarray(viz.batched.field_base(agent.spec)), (25, 1))
+    feat[:, :2] = xy.reshape(-1, 2)
+    np.testing.assert_allclose(lat.reshape(-1, 2), agent.encode(feat), rtol=1e-4, atol=1e-4)
     assert grads.shape == (5, 5, 2, 2)
     assert xy[0, -1, 0] == 1.0 and xy[-1, 0, 1] == 1.0    # row = y, column = x
 
 
 def test_batched_rollouts_match_agent_rollout(agent):
     w = np.array([[1.0, 0.0], [-0.5, 0.5]], np.float32)
-    obs = viz.batched.rollouts(agent, w, 15, 0.0)
-    assert obs.shape == (2, 16, 4)
-    np.testing.assert_allclose(obs[1], agent.rollout(w[1], 15, alpha=0.0), atol=1e-5)
+    recs = viz.batched.rollouts(agent, w, 15, 0.0)
+    assert recs["obs"].shape == (2, 16, 4) and recs["pos"].shape == (2, 16, 2)
+    one = agent.rollout(w[1], 15, alpha=0.0)
+    assert set(one) == set(recs)
+    for k, v in one.items():
+        np.testing.assert_allclose(recs[k][1], v, atol=1e-5)
 
 
 def test_training_curves_from_a_run_and_from_records(tiny_run, tmp_path):
@@ -155,3 +162,17 @@ def test_figures_cli_errors(tiny_run, tmp_path, capsys, argv, message):
 def test_figures_cli_missing_run(tmp_path, capsys):
     code = main(["figures", "--run", str(tmp_path / "none"), "--out", str(tmp_path)])
     assert code == 2 and "does not exist" in capsys.readouterr().err
+
+
+def test_path_figures_of_an_unbounded_suite_agent(tmp_path):
+    """An untrained ant (no arena: limits from the data) draws the random-skill and
+    skill-path figures; both use 8 skills of 20 steps, so MJX compiles one rollout."""
+    cfg = Config.for_env("ant", hidden_layers=1, hidden_size=16, num_envs=2,
+                         episode_length=20, buffer_size=4000, encoder_batch_size=8,
+                         batch_size=8, q_updates=1, skills=2)
+    ant = untrained(cfg=cfg)
+    assert ant.spec.bounds is None
+    rs = viz.random_skill_paths(ant, str(tmp_path / "rs"), count=8, steps=20, dpi=DPI)
+    check(rs, viz.SIZES["random_skills"])
+    sp = viz.skill_paths(ant, str(tmp_path / "sp"), steps=20, dpi=DPI)
+    check(sp, viz.SIZES["skill_paths"])

@@ -6,8 +6,14 @@ the TD target is ``r + gamma * V_target(s')`` (episodes are cut by length, never
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
+import optax
+from flax import struct
+
+from sags_brax.networks import MLP, q_input
 
 
 def soft_value(q: jax.Array, alpha: float) -> jax.Array:
@@ -35,3 +41,78 @@ def td_loss(q_sa: jax.Array, reward: jax.Array, q_next_target: jax.Array, alpha:
     """Mean squared soft Bellman error, ``(Q(s, a) - (r + gamma V_target(s')))^2``."""
     target = reward + discount * soft_value(q_next_target, alpha)
     return jnp.mean((q_sa - jax.lax.stop_gradient(target)) ** 2)
+
+
+@struct.dataclass
+class SoftQState:
+    q: Any
+    target: Any
+    opt: Any
+    steps: jax.Array  # int32: updates done (drives the hard target refresh)
+
+
+class SoftQLearner:
+    """Discrete soft Q-learning through the env's action table (``sags_brax.agents``).
+
+    Q-network ``Q(obs, w, .)`` over the table's actions, AdamW, a hard target refresh every
+    ``config.target_period`` updates; TD target ``r + gamma * V_target(s')``."""
+
+    name = "soft_q"
+    action_shape: tuple[int, ...] = ()
+    action_dtype = jnp.int32
+
+    def __init__(self, config, env):
+        from sags_brax import envs
+
+        self.cfg = config
+        self.table = envs.action_table(env)
+        self.obs_size, self.n = env.observation_size, config.skills
+        self.net = MLP(hidden=(config.hidden_size,) * config.hidden_layers,
+                       out=self.table.shape[0])
+        self.tx = optax.adamw(config.lr, weight_decay=config.weight_decay)
+
+    def init(self, key: jax.Array) -> SoftQState:
+        q = self.net.init(key, q_input(jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.n))))
+        return SoftQState(q=q, target=q, opt=self.tx.init(q), steps=jnp.zeros((), jnp.int32))
+
+    def policy_params(self, state: SoftQState):
+        return state.q
+
+    def q_values(self, params, obs, w):
+        return self.net.apply(params, q_input(obs, w))
+
+    def act(self, params, obs, w, key, temperature):
+        """Sample from ``softmax(Q / temperature)``; ``temperature`` 0 acts greedily (it
+        may be a traced scalar: one compiled rollout serves every temperature)."""
+        q = self.q_values(params, obs, w)
+        if isinstance(temperature, (int, float)):
+            idx = act(key, q, temperature)
+            ent = policy_entropy(q, temperature) if temperature > 0 else jnp.zeros(q.shape[:-1])
+        else:
+            t = jnp.asarray(temperature, jnp.float32)
+            safe = jnp.where(t > 0, t, 1.0)
+            idx = jnp.where(t > 0, jax.random.categorical(key, q / safe, axis=-1),
+                            jnp.argmax(q, axis=-1))
+            ent = jnp.where(t > 0, policy_entropy(q, safe), 0.0)
+        return self.table[idx], idx.astype(jnp.int32), ent
+
+    def observe(self, state: SoftQState, obs) -> SoftQState:
+        return state
+
+    def update(self, state: SoftQState, batch, key=None):
+        cfg = self.cfg
+        w = batch.a * batch.c
+
+        def loss_fn(p):
+            q = self.net.apply(p, q_input(batch.obs, w))
+            q_sa = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
+            q_next = self.net.apply(state.target, q_input(batch.next_obs, w))
+            return td_loss(q_sa, batch.reward, q_next, cfg.alpha, cfg.discount), q_sa.mean()
+
+        (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q)
+        upd, opt = self.tx.update(grads, state.opt, state.q)
+        q = optax.apply_updates(state.q, upd)
+        steps = state.steps + 1
+        target = jax.lax.cond(steps % cfg.target_period == 0, lambda: q, lambda: state.target)
+        return (SoftQState(q=q, target=target, opt=opt, steps=steps),
+                {"q_loss": loss, "q_mean": q_mean})

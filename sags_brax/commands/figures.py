@@ -5,7 +5,10 @@ For each run: latent fields (Fig. 1 at n = 2, Fig. 8 otherwise), chosen skills' 
 (Fig. 4), planning to targets (Fig. 6) and along waypoints (Fig. 7), and the training
 curves from ``metrics.jsonl``; files ``fig<k>_<what>_n<skills>.{png,pdf}``. With
 ``--measure``, also the skill-geometry numbers (gradient angles, near-duplicate skills,
-composition) in ``geometry_n<skills>.json``.
+composition) in ``geometry_n<skills>.json``. Figures are drawn in the env's position
+plane (x against time for 1-D ones such as halfcheetah); the latent fields and the
+geometry need a 2-D position in the encoder's features and planning a position to plan
+to: runs without are skipped for those with a one-line note.
 """
 
 from __future__ import annotations
@@ -75,7 +78,8 @@ def run(args) -> int:
         print(f"figures for {run_dir} (n = {agent.skills}) -> {out}", file=sys.stderr)
         written = paper_figures(agent, out, metrics=metrics, kinds=kinds, seed=args.seed,
                                 formats=formats, dpi=args.dpi,
-                                progress=lambda k: print(f"  {k}", file=sys.stderr))
+                                progress=lambda k: print(f"  {k}", file=sys.stderr),
+                                note=lambda m: print(f"  {m}", file=sys.stderr))
         for paths in written.values():
             for p in paths:
                 print(p)
@@ -84,6 +88,8 @@ def run(args) -> int:
             from sags_brax.composition import skill_geometry
 
             geo = skill_geometry(agent)
+            if "note" in geo:  # no 2-D position in the features: nothing to measure
+                print(f"  {geo['note']}", file=sys.stderr)
             path = os.path.join(out, f"geometry_n{agent.skills}.json")
             atomic_write(path, json.dumps(geo, indent=1).encode())
             print(path)

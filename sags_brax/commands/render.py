@@ -12,13 +12,20 @@ EPILOG = """what is filmed (any mix; each gives one rollout, tiled or in sequenc
                    several in one value separated by ';' or spaces); L1-normalised
   --random N       N random skills (C uniform +-1, A as in training); the default
                    when nothing else is asked for is --random 4
-  --goal x,y       plan zero-shot to a goal in [-1, 1]^2 (repeatable)
-  --waypoints ...  plan through "x,y x,y ..." in order (repeatable)
+  --goal P         plan zero-shot to a point of the env's position plane: x,y (in
+                   [-1, 1]^2 for amoeba and planar; any point for ant, humanoid), x for
+                   halfcheetah (repeatable)
+  --waypoints ...  plan through "P P ..." in order (repeatable)
+
+Arena bodies (amoeba, planar) are filmed by fixed cameras framing [-1, 1]^2 (top,
+angled); suite envs (ant, halfcheetah, humanoid, ...) by a camera following the torso
+(track, side), the goal a disc of the arrival radius and the trail on the floor.
 
 examples:
   sags-brax render --run runs/a8 --out skills.mp4 --random 9
   sags-brax render --run runs/a8 --out goal.mp4 --goal 0.5,-0.3 --camera angled
   sags-brax render --run runs/a8 --out tour.mp4 --waypoints "0.5,0.5 -0.5,0.5 0,-0.6"
+  sags-brax render --run runs/ant --out ant.mp4 --random 4 --goal 3,2 --camera side
 """
 
 
@@ -31,11 +38,11 @@ def add_parser(sub) -> None:
                    help="a skill w = A * C, e.g. 0.7,-0.3 (repeatable)")
     r.add_argument("--random", type=int, default=None, metavar="N", help="N random skills")
     r.add_argument("--goal", action="append", default=[], metavar="X,Y",
-                   help="a goal to plan to (repeatable)")
+                   help="a goal to plan to: x,y (x for halfcheetah) (repeatable)")
     r.add_argument("--waypoints", action="append", default=[], metavar='"X,Y X,Y ..."',
                    help="waypoints to plan through in order (repeatable)")
-    r.add_argument("--start", help="x,y[,heading] to start from (default the origin, "
-                   "heading 0)")
+    r.add_argument("--start", help="where to start: x,y[,heading] for amoeba and planar "
+                   "(default the origin, heading 0), the position for suite envs")
     r.add_argument("--layout", choices=("tile", "sequence"), default="tile",
                    help="several rollouts side by side in a grid, or one after another "
                    "(default tile)")
@@ -47,14 +54,16 @@ def add_parser(sub) -> None:
                    "(even; default 320)")
     r.add_argument("--height", type=int, default=240, help="pixels of one rollout's view "
                    "(even; default 240)")
-    r.add_argument("--fps", type=float, default=20.0, help="video frames per second; 20 = "
-                   "real time for the planar body's 0.05 s step (default 20)")
-    r.add_argument("--camera", help="camera: top (default) or angled")
+    r.add_argument("--fps", type=float, default=None, help="video frames per second "
+                   "(default real time: 1 / the env's control step; 20 for amoeba, planar, "
+                   "ant)")
+    r.add_argument("--camera", help="camera: top or angled (amoeba, planar), track or side "
+                   "(suite envs); default the first")
     r.add_argument("--seed", type=int, default=0, help="random seed of skills and acting")
     r.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: "
                    "greedy; default 0.01)")
-    r.add_argument("--radius", type=float, default=0.05, help="arrival radius of goals and "
-                   "waypoints (default 0.05)")
+    r.add_argument("--radius", type=float, default=None, help="arrival radius of goals and "
+                   "waypoints (default the env's: 0.05 amoeba, planar; 1.0 ant)")
     r.add_argument("--rule", default="direction", help="attention rule for planning: "
                    "direction, paper, argmax")
     r.add_argument("--no-trail", action="store_true", help="do not draw the path")
@@ -72,27 +81,57 @@ def _skills(texts: list[str]) -> list[list[float]]:
     return out
 
 
-def run(args) -> int:
-    from sags_brax.cli import UsageError, parse_vector, parse_waypoints, parse_xy
+def _route_items(text: str) -> list[str]:
+    from sags_brax.cli import UsageError
 
+    items = text.replace(";", " ").split()
+    if not items:
+        raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
+    return items
+
+
+def parse_point(text: str, spec, what: str = "goal") -> list[float]:
+    """A point of ``spec``'s position plane from ``"x,y"`` (``"x"`` for a 1-D plane), else a
+    one-line ``UsageError`` (the bounds are checked by the renderer)."""
+    from sags_brax.cli import UsageError, parse_vector
+
+    p = spec.position_size
+    v = parse_vector(text, what)
+    if len(v) != p:
+        raise UsageError(f"malformed {what} {text!r}: expected {','.join(spec.position_names)}"
+                         f" ({p} number{'s' if p > 1 else ''}) for {spec.name}")
+    return v
+
+
+def parse_route(text: str, spec) -> list[list[float]]:
+    """Waypoints ``"P P ..."`` (points of ``spec``'s position plane, in order)."""
+    return [parse_point(t, spec, "waypoint") for t in _route_items(text)]
+
+
+def run(args) -> int:
+    from sags_brax.cli import UsageError, check_count, check_number, parse_vector
+
+    check_count("--steps", args.steps)
+    check_number("--alpha", args.alpha)
+    if args.radius is not None:
+        check_number("--radius", args.radius, positive=True)
     skills = _skills(args.skill)
-    goals = [parse_xy(g) for g in args.goal]
-    routes = [parse_waypoints(w) for w in args.waypoints]
+    for g in args.goal:  # the syntax now; the number of entries once the env is known
+        parse_vector(g, "goal")
+    for w in args.waypoints:
+        for t in _route_items(w):
+            parse_vector(t, "waypoint")
     start = parse_vector(args.start, "start") if args.start else None
     random = args.random
     if random is None:
-        random = 0 if (skills or goals or routes) else 4
+        random = 0 if (skills or args.goal or args.waypoints) else 4
     if random < 0:
         raise UsageError(f"--random must be >= 0, got {random}")
     out = args.out or os.path.join(args.run, "render.mp4")
 
     from sags_brax import render
 
-    for g in goals:
-        render.check_points(g, "goal")
-    for w in routes:
-        render.check_points(w, "waypoint")
-    render.check_size(args.width, args.height, args.fps)
+    render.check_size(args.width, args.height, 20.0 if args.fps is None else args.fps)
     if os.path.splitext(out)[1].lower() not in render.CODECS:
         raise UsageError(f"--out {out!r}: the video must end in {' or '.join(render.CODECS)}")
     render.gl_backend()  # fail on missing GL before loading and compiling anything
@@ -100,6 +139,9 @@ def run(args) -> int:
     from sags_brax.agent import load
 
     agent = load(args.run)
+    spec = agent.spec
+    goals = [parse_point(g, spec) for g in args.goal]
+    routes = [parse_route(w, spec) for w in args.waypoints]
     res = render.render_agent(
         agent, out, skills=skills or None, random=random, goal=goals or None,
         waypoints=routes or None, steps=args.steps, alpha=args.alpha, seed=args.seed,
@@ -108,8 +150,9 @@ def run(args) -> int:
         layout=args.layout, cols=args.cols, trail=not args.no_trail)
     n = len(res["clips"])
     print(f"rendered {res['frames']} frames of {res['width']}x{res['height']} ({n} "
-          f"rollout{'' if n == 1 else 's'}, {args.layout}) at {res['fps_render']:.0f} "
-          f"frames/s with MUJOCO_GL={res['backend']}; wrote {res['path']}", file=sys.stderr)
+          f"rollout{'' if n == 1 else 's'}, {args.layout}) of {spec.name} at "
+          f"{res['fps_render']:.0f} frames/s with MUJOCO_GL={res['backend']}; wrote "
+          f"{res['path']}", file=sys.stderr)
     print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v)
                       for k, v in res.items()}))
     return 0

@@ -1,7 +1,13 @@
 """Environments behind one API, Brax's ``Env``; ``make(name)`` builds any of them.
 
-Every env here is also registered with Brax, so ``brax.envs.get_environment("amoeba")``
-works after ``import sags_brax``.
+- ``amoeba``: the paper's kinematic 2-D body (pure JAX); ``planar``: the same body as MJX
+  physics. Both are registered with Brax, so ``brax.envs.get_environment("amoeba")`` works
+  after ``import sags_brax``.
+- Any registered Brax env by name (``ant``, ``halfcheetah``, ``humanoid``, ...), wrapped
+  by ``SuiteEnv`` (``sags_brax.envs.suite``).
+
+Every env carries ``env.spec``, a ``TaskSpec`` (``sags_brax.envs.spec``): what SAGS
+needs from it. ``train_defaults(name)`` are the config fields that depend on the env.
 """
 
 from __future__ import annotations
@@ -11,11 +17,11 @@ import numpy as np
 from brax import envs as brax_envs
 
 from sags_brax.envs.amoeba import Amoeba
+from sags_brax.envs.spec import EvalProtocol, TaskSpec
+from sags_brax.errors import InputError
 
 # (move, turn) for each of the 9 discrete actions: the fixed 3 x 3 table {-1, 0, 1}^2.
 ACTION_TABLE = np.array([[m, t] for m in (-1.0, 0.0, 1.0) for t in (-1.0, 0.0, 1.0)], np.float32)
-
-_ENVS = {"amoeba": Amoeba}
 
 
 def _planar(**kwargs):
@@ -24,26 +30,91 @@ def _planar(**kwargs):
     return PlanarBody(**kwargs)
 
 
-_ENVS["planar"] = _planar
+_OWN = {"amoeba": Amoeba, "planar": _planar}
+for _name, _cls in _OWN.items():
+    brax_envs.register_environment(_name, _cls)
 
-ENV_NAMES = tuple(sorted(_ENVS))
+from sags_brax.envs.suite import SuiteEnv, brax_names  # noqa: E402
+
+SUITE_NAMES = brax_names()
+ENV_NAMES = tuple(sorted(_OWN)) + SUITE_NAMES
+
+# Config fields that depend on the env (``Config.for_env``). The suite's: SAC-sized
+# networks (2 x 256, batch 256, lr 3e-4 as Brax's SAC), a 10^6-transition buffer, Polyak
+# targets, a tuned temperature, normalised observations, 64 episodes of 200 steps and 200
+# gradient steps per iteration (one per 64 env steps, as Brax's SAC on ant); the encoder
+# at 1/100 of the policy's learning rate (DESIGN.md; Amoeba's is 1/333), discount 0.95.
+SUITE_DEFAULTS = dict(num_envs=64, episode_length=200, hidden_layers=2, hidden_size=256,
+                      lr=3e-4, discount=0.95, batch_size=256, q_updates=200,
+                      buffer_size=1_000_000, alpha=0.1, alpha_mode="tuned", obs_norm=True,
+                      iterations=400, encoder_lr=3e-6, encoder_batch_size=256,
+                      random_start=True, checkpoint_every=25, weight_decay=0.0)
+TRAIN_DEFAULTS: dict[str, dict] = {"amoeba": {}, "planar": {}}
+
+
+def train_defaults(name: str) -> dict:
+    """The config fields whose defaults depend on env ``name`` (Amoeba's are the
+    ``Config`` defaults themselves)."""
+    if name in TRAIN_DEFAULTS:
+        return dict(TRAIN_DEFAULTS[name])
+    if name in SUITE_NAMES:
+        return dict(SUITE_DEFAULTS)
+    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
+
+
+def feature_kinds(name: str) -> tuple[str, ...]:
+    """The encoder features env ``name`` offers (the first is its default)."""
+    if name == "amoeba":
+        return Amoeba.FEATURES
+    if name == "planar":
+        return ("xy", "xy_vel", "obs")
+    if name in SUITE_NAMES:
+        from sags_brax.envs.suite import ONE_D
+
+        return ("x", "x_vel", "obs", "xy") if name in ONE_D else ("xy", "xy_vel", "obs")
+    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
+
+
+def backends(name: str) -> tuple[str, ...]:
+    """The physics backends env ``name`` can run on."""
+    if name == "amoeba":
+        return ("kinematic",)
+    if name == "planar":
+        return ("mjx",)
+    from sags_brax.envs.suite import BACKENDS
+
+    return BACKENDS
 
 
 def make(name: str, **kwargs):
-    """Build the env called ``name`` (one of ``ENV_NAMES``) with its options."""
-    if name not in _ENVS:
-        raise ValueError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
-    return _ENVS[name](**kwargs)
+    """Build the env called ``name`` (one of ``ENV_NAMES``) with its options: for all,
+    ``features=`` and ``random_start=``; for suite envs also ``backend=``, ``terminate=``
+    and the Brax env's own keyword arguments."""
+    if name in _OWN:
+        if kwargs.get("backend") in (None,) + backends(name):
+            kwargs.pop("backend", None)
+        try:
+            return _OWN[name](**kwargs)
+        except TypeError as e:
+            raise InputError(str(e)) from None
+    if name in SUITE_NAMES:
+        return SuiteEnv(name, **kwargs)
+    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
+
+
+def has_action_table(env) -> bool:
+    """Whether ``env`` is acted on through the discrete (move, turn) table."""
+    return isinstance(getattr(env, "spec", None), TaskSpec) and env.spec.name in _OWN \
+        and env.action_size == 2
 
 
 def action_table(env) -> jnp.ndarray:
     """The discrete action table a soft-Q agent acts through for ``env``."""
     if env.action_size != 2:
-        raise ValueError(
-            f"the discrete agent needs a 2-D (move, turn) action, env has {env.action_size}"
-        )
+        raise InputError(f"the discrete agent needs a 2-D (move, turn) action, env has "
+                         f"{env.action_size}; use agent=sac")
     return jnp.asarray(ACTION_TABLE)
 
 
-for _name, _cls in _ENVS.items():
-    brax_envs.register_environment(_name, _cls)
+__all__ = ["ENV_NAMES", "EvalProtocol", "SuiteEnv", "TaskSpec", "action_table", "make",
+           "train_defaults"]

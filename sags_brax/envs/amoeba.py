@@ -13,9 +13,37 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
+from sags_brax.envs.spec import EvalProtocol, RenderSpec, TaskSpec, feature_error
+
 MOVE_STEP = 0.02
 TURN_STEP = jnp.pi / 20
 ARENA = 1.0
+BOUNDS = ((-ARENA, -ARENA), (ARENA, ARENA))
+# The eval protocol of DESIGN.md: 50 goals in [-0.9, 0.9]^2, radius 0.05, 400 steps;
+# coverage of the 20 x 20 cells of the arena by 64 random skills' 200-step rollouts.
+ARENA_PROTOCOL = EvalProtocol()
+
+
+def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
+               render: RenderSpec | None = None) -> TaskSpec:
+    """The spec of a body on the [-1, 1]^2 arena (Amoeba, the planar body). Features:
+    ``xy`` (position), ``obs`` (the whole observation ``[x, y, cos th, sin th]``) and, with
+    ``velocity_fn``, ``xy_vel`` (position and velocity; a goal asks for zero velocity)."""
+    kinds = ("xy", "obs") + (("xy_vel",) if velocity_fn is not None else ())
+    pos = lambda s: pose_fn(s)[..., :2]
+    if feature == "xy":
+        feats, names, zero = pos, ("x", "y"), ()
+    elif feature == "obs":
+        feats, names, zero = obs_features, ("x", "y", "cos th", "sin th"), ()
+    elif feature == "xy_vel" and velocity_fn is not None:
+        feats = lambda s: jnp.concatenate([pos(s), velocity_fn(s)], axis=-1)
+        names, zero = ("x", "y", "vx", "vy"), (2, 3)
+    else:
+        raise feature_error(name, feature, kinds)
+    return TaskSpec(name=name, feature=feature, feature_names=names, features=feats,
+                    position_names=("x", "y"), position=pos, goal_dims=(0, 1),
+                    zero_dims=zero, bounds=BOUNDS, protocol=ARENA_PROTOCOL,
+                    latent_scale=10.0, reward_scale=100.0, episode_length=200, render=render)
 
 
 def amoeba_dynamics(pose: jax.Array, action: jax.Array) -> jax.Array:
@@ -52,19 +80,27 @@ class Amoeba(Env):
     Args:
       random_start: start each episode at a uniform position in [-1, 1]^2 with a uniform
         heading, instead of the origin with heading 0.
+      features: what the encoder sees: ``xy`` (default) or ``obs`` (see ``arena_spec``).
     """
 
-    def __init__(self, random_start: bool = False, **kwargs):
+    FEATURES = ("xy", "obs")
+
+    def __init__(self, random_start: bool = False, features: str = "xy", **kwargs):
         if kwargs:
-            raise TypeError(f"amoeba got unknown options {sorted(kwargs)}; allowed: random_start")
+            raise TypeError(f"amoeba got unknown options {sorted(kwargs)}; allowed: "
+                            "random_start, features")
         self.random_start = bool(random_start)
+        self.feature = features
+        self.spec = arena_spec("amoeba", features, lambda s: s.obs, self.pose,
+                               render=RenderSpec(_planar_model, self.pose, ("top", "angled")))
 
     def reset(self, rng: jax.Array) -> State:
         return self._state(start_pose(rng, self.random_start),
                            State(None, None, None, None, {}, {}))
 
     def reset_at(self, rng: jax.Array, pose: jax.Array) -> State:
-        """Reset to a given pose ``[x, y, th]`` (x, y clipped to the arena)."""
+        """Reset to a given start pose ``[x, y, th]`` (x, y clipped to the arena; the
+        spec's ``start_size`` entries)."""
         del rng
         pose = jnp.asarray(pose, jnp.float32)
         pose = pose.at[:2].set(jnp.clip(pose[:2], -ARENA, ARENA))
@@ -97,3 +133,10 @@ class Amoeba(Env):
     def pose(self, state: State) -> jax.Array:
         """``[x, y, th]`` of the body (what the renderer films)."""
         return state.pipeline_state
+
+
+def _planar_model():
+    """Amoeba has no physics model of its own: it is filmed through the planar body's."""
+    from sags_brax.envs.planar import load_mj_model
+
+    return load_mj_model()

@@ -30,7 +30,8 @@ import mujoco
 from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
-from sags_brax.envs.amoeba import ARENA, start_pose
+from sags_brax.envs.amoeba import ARENA, arena_spec, start_pose
+from sags_brax.envs.spec import RenderSpec
 
 ASSETS = Path(__file__).resolve().parent.parent.parent / "assets"
 MODEL_PATH = ASSETS / "planar_body.xml"
@@ -62,12 +63,20 @@ class PlanarBody(PipelineEnv):
     Args:
       random_start: start each episode at a uniform position in [-1, 1]^2 with a uniform
         heading, at rest, instead of the origin with heading 0.
+      features: what the encoder sees: ``xy`` (default), ``xy_vel`` (position and
+        velocity; goals ask for zero velocity) or ``obs``.
     """
 
-    def __init__(self, random_start: bool = False, **kwargs):
+    FEATURES = ("xy", "xy_vel", "obs")
+
+    def __init__(self, random_start: bool = False, features: str = "xy", **kwargs):
         if kwargs:
             raise TypeError(f"planar got unknown options {sorted(kwargs)}; allowed: "
-                            "random_start")
+                            "random_start, features")
+        self.feature = features
+        self.spec = arena_spec("planar", features, lambda s: s.obs, self.pose,
+                               velocity_fn=lambda s: s.pipeline_state.qd[..., :2],
+                               render=RenderSpec(load_mj_model, self.pose, ("top", "angled")))
         with warnings.catch_warnings():  # Brax's "System is not maintained" notice
             warnings.simplefilter("ignore", UserWarning)
             sys = mjcf.load_model(load_mj_model())

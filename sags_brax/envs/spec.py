@@ -1,0 +1,212 @@
+"""What SAGS needs from an env, declared once beside it: the ``TaskSpec``.
+
+Every env in ``sags_brax.envs`` carries ``env.spec``. Planning, evaluation, figures,
+composition, rendering and the CLI read it and nothing else: no module outside ``envs/``
+indexes an observation to find a position or assumes an arena.
+
+- ``features(state) -> [F]``: what the encoder ``L`` sees (the x, y prior of DADS by
+  default: the body's position from the physics state; position plus velocity, or the
+  whole observation, as options; ``feature_names`` label the entries).
+- ``position(state) -> [P]``: the plane that goals, arrival and coverage are measured in
+  (x, y of the torso; x alone for halfcheetah). ``position_names`` label it.
+- The goal space: a goal is a point of that plane. ``goal_dims`` are the indices of the
+  features that hold the position (``None``: the features do not contain it, so there is
+  no zero-shot planning on them); ``zero_dims`` are features a target sets to zero (the
+  velocity, so that the planner asks a momentum body to stop there).
+  ``target_features(feat, goal)`` builds the target feature vector.
+- ``bounds``: the arena box ``(lo, hi)`` of the position plane, or ``None`` (unbounded).
+- ``protocol``: the eval defaults that follow from the bounds and scale (goal
+  distribution, arrival radius, planning budget, coverage cell size, rollout lengths).
+- ``latent_scale``, ``reward_scale``, ``episode_length``: the training defaults that
+  depend on the env's scale (a ``Config`` field left unset takes these).
+- ``render``: what filming needs (the MuJoCo model, ``qpos`` of a state, cameras).
+- ``start_names``: what ``env.reset_at(rng, start)`` takes (x, y, heading for the arena
+  bodies; the position for suite envs); a start of only the position entries is padded
+  with zeros.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sags_brax.errors import InputError
+
+
+@dataclass(frozen=True)
+class EvalProtocol:
+    """How ``sags-brax eval`` measures skills on one env (defaults: Amoeba's arena).
+
+    Goals: ``goals`` of them, uniform in the arena shrunk by ``goal_range`` (bounded
+    envs, ``goal_distance = None``), or at a distance uniform in ``goal_distance`` =
+    ``(lo, hi)`` from the start in a uniform direction (unbounded envs); a planner run of
+    ``goal_steps`` steps at temperature ``plan_alpha``; arrival within ``radius``.
+    Coverage: ``coverage_skills`` random skills rolled out ``coverage_steps`` steps at
+    ``coverage_alpha`` (0: deterministic), cells of side ``cell`` of the position plane.
+    """
+
+    goals: int = 50
+    goal_range: float = 0.9
+    goal_distance: tuple[float, float] | None = None
+    goal_steps: int = 400
+    radius: float = 0.05
+    plan_alpha: float = 0.01
+    rule: str = "direction"
+    coverage_skills: int = 64
+    coverage_steps: int = 200
+    coverage_alpha: float = 0.01
+    cell: float = 0.1
+    log_q_episodes: int = 64
+    tours: int = 10
+    tour_waypoints: int = 4
+    tour_steps: int = 800
+
+    def replace(self, **changes) -> EvalProtocol:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """What filming an env needs: ``model()`` builds its ``mujoco.MjModel``; ``qpos(state)``
+    is the model's ``qpos`` for a state (jittable: rollouts record it); ``cameras`` the
+    camera names offered, the first the default; ``track``: the camera follows the body
+    (unbounded envs) instead of framing the arena."""
+
+    model: Callable[[], Any]
+    qpos: Callable[[Any], jax.Array]
+    cameras: tuple[str, ...] = ("top",)
+    track: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpec:
+    name: str
+    feature: str
+    feature_names: tuple[str, ...]
+    features: Callable[[Any], jax.Array]
+    position_names: tuple[str, ...]
+    position: Callable[[Any], jax.Array]
+    goal_dims: tuple[int, ...] | None
+    zero_dims: tuple[int, ...] = ()
+    bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    protocol: EvalProtocol = EvalProtocol()
+    latent_scale: float = 10.0
+    reward_scale: float = 100.0
+    episode_length: int = 200
+    render: RenderSpec | None = None
+    start_names: tuple[str, ...] = ("x", "y", "heading")
+
+    @property
+    def start_size(self) -> int:
+        """Entries of a start given to ``env.reset_at`` (a pose, or a position)."""
+        return len(self.start_names)
+
+    # -- sizes --
+    @property
+    def feature_size(self) -> int:
+        return len(self.feature_names)
+
+    @property
+    def position_size(self) -> int:
+        return len(self.position_names)
+
+    @property
+    def can_plan(self) -> bool:
+        """Whether goals can be planned to zero-shot (the features hold the position)."""
+        return self.goal_dims is not None
+
+    # -- the goal space --
+    def target_features(self, feat: jax.Array, goal: jax.Array) -> jax.Array:
+        """The target feature vector for ``goal`` (a point of the position plane) seen from
+        the current features ``feat``: the position entries set to the goal, the
+        ``zero_dims`` (velocities) set to 0, the rest kept."""
+        if self.goal_dims is None:
+            raise InputError(f"{self.name}: features {self.feature!r} do not hold the "
+                             "position, so goals cannot be planned to; use a position feature")
+        out = feat.at[..., jnp.asarray(self.goal_dims)].set(goal)
+        if self.zero_dims:
+            out = out.at[..., jnp.asarray(self.zero_dims)].set(0.0)
+        return out
+
+    def check_points(self, points, what: str = "goal") -> np.ndarray:
+        """``[k, P]`` finite points of the position plane inside the bounds, else a one-line
+        ``InputError`` naming the bad point and what is allowed."""
+        p = self.position_size
+        arr = np.asarray(points, np.float32)
+        if arr.ndim == 1:
+            arr = arr[None]
+        if arr.ndim != 2 or arr.shape[1] != p or arr.shape[0] < 1:
+            raise InputError(f"{what} must be points of {p} numbers "
+                             f"({', '.join(self.position_names)}) for {self.name}, got an "
+                             f"array of shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{what} must be finite numbers, got {arr.tolist()}")
+        if self.bounds is not None:
+            lo, hi = (np.asarray(b, np.float32) for b in self.bounds)
+            bad = np.any((arr < lo) | (arr > hi), axis=1)
+            if bad.any():
+                pt = arr[np.argmax(bad)].tolist()
+                box = ", ".join(f"{n} in [{a:g}, {b:g}]"
+                                for n, a, b in zip(self.position_names, lo, hi, strict=True))
+                raise InputError(f"{what} {pt} is outside the arena of {self.name}; allowed: "
+                                 f"{box}")
+        return arr
+
+    def sample_goals(self, key: jax.Array, shape: tuple[int, ...], origin=None) -> jax.Array:
+        """Goals of ``shape + (P,)`` by the protocol: uniform in the shrunk arena, or at a
+        uniform distance in ``protocol.goal_distance`` from ``origin`` (default 0)."""
+        p, proto = self.position_size, self.protocol
+        if proto.goal_distance is None:
+            if self.bounds is None:
+                raise InputError(f"{self.name}: an unbounded env needs protocol.goal_distance")
+            lo, hi = (jnp.asarray(b, jnp.float32) for b in self.bounds)
+            mid, half = (lo + hi) / 2, (hi - lo) / 2 * proto.goal_range
+            return jax.random.uniform(key, shape + (p,), minval=mid - half, maxval=mid + half)
+        kd, kr = jax.random.split(key)
+        d = jax.random.uniform(kd, shape + (1,), minval=proto.goal_distance[0],
+                               maxval=proto.goal_distance[1])
+        if p == 1:
+            direction = jnp.where(jax.random.bernoulli(kr, 0.5, shape + (1,)), 1.0, -1.0)
+        else:
+            v = jax.random.normal(kr, shape + (p,))
+            direction = v / jnp.linalg.norm(v, axis=-1, keepdims=True)
+        o = jnp.zeros((p,)) if origin is None else jnp.asarray(origin, jnp.float32)
+        return o + d * direction
+
+    # -- coverage --
+    def cells(self, positions) -> np.ndarray:
+        """The distinct cells (integer coordinates, side ``protocol.cell``) that positions
+        ``[..., P]`` visit, ``[k, P]``; in a bounded arena, clipped into its cells."""
+        xy = np.asarray(positions)
+        xy = xy.astype(xy.dtype if np.issubdtype(xy.dtype, np.floating) else np.float64)
+        xy = xy.reshape(-1, self.position_size)
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        cell = self.protocol.cell
+        if self.bounds is not None:
+            lo, hi = (np.asarray(b, xy.dtype) for b in self.bounds)
+            n = np.maximum(np.round((hi - lo) / cell).astype(int), 1)
+            # (x - lo) / (hi - lo) * n: for Amoeba exactly the old (x + 1) / 2 * 20
+            idx = np.clip(np.floor((xy - lo) / (hi - lo) * n.astype(xy.dtype)).astype(int),
+                          0, n - 1)
+        else:
+            idx = np.floor(xy / cell).astype(int)
+        return np.unique(idx, axis=0) if len(idx) else idx
+
+    def coverage(self, positions) -> dict:
+        """``coverage_cells``: how many cells positions visit; ``coverage``: the fraction of
+        the arena's cells (bounded envs) or the cell count as METRA reports it (unbounded)."""
+        k = int(len(self.cells(positions)))
+        if self.bounds is None:
+            return {"coverage": float(k), "coverage_cells": k}
+        lo, hi = (np.asarray(b, np.float64) for b in self.bounds)
+        total = int(np.prod(np.maximum(np.round((hi - lo) / self.protocol.cell), 1)))
+        return {"coverage": k / total, "coverage_cells": k}
+
+
+def feature_error(env: str, name, allowed) -> InputError:
+    return InputError(f"unknown features {name!r} for {env}; allowed: {', '.join(allowed)}")

@@ -1,0 +1,182 @@
+"""Brax's locomotion suite (ant, halfcheetah, humanoid, ... any registered Brax env) for SAGS.
+
+``SuiteEnv`` wraps a Brax env and declares its ``TaskSpec``: the encoder sees the torso's
+x, y from the physics state by default (``pipeline_state.q[:2]``: the x-y prior of DADS;
+Brax's observations exclude the current position), x alone for halfcheetah. Early
+termination is off by default (skills need whole episodes, as in METRA and DADS); with
+``terminate=True`` a terminated episode stays in its last state (reward 0 after, SAGS's
+reward for no latent step). Brax's task reward is ignored: SAGS brings its own.
+
+A physics blow-up (NaN or huge values) is flagged in ``state.info["bad"]`` and the state
+frozen, so that the trainer can drop the episode and count it (``sags_brax.train``).
+"""
+
+from __future__ import annotations
+
+import inspect
+import warnings
+
+import jax
+import jax.numpy as jnp
+from brax import envs as brax_envs
+from brax.envs.base import Env, State
+
+from sags_brax.envs.spec import EvalProtocol, RenderSpec, TaskSpec, feature_error
+from sags_brax.errors import InputError
+
+# Backends Brax offers; the default per env is the fastest measured on a 2-core CPU
+# (README, "Suite"): mjx for the MuJoCo-model envs.
+BACKENDS = ("mjx", "spring", "positional", "generalized")
+DEFAULT_BACKEND = {"ant": "mjx", "halfcheetah": "mjx", "humanoid": "mjx"}
+# Envs whose motion is along x only (the position plane is 1-D).
+ONE_D = ("halfcheetah", "hopper", "walker2d", "swimmer")
+# A value this large in the physics state counts as a blow-up.
+BLOW_UP = 1e6
+
+# Eval defaults for the unbounded suite (METRA's protocol: 48 skills, 200 steps,
+# deterministic, 1 x 1 cells); goals at a distance the skills cover.
+SUITE_PROTOCOL = EvalProtocol(goals=50, goal_distance=(2.0, 5.0), goal_steps=200, radius=1.0,
+                              plan_alpha=0.0, coverage_skills=48, coverage_steps=200,
+                              coverage_alpha=0.0, cell=1.0, tours=0, tour_waypoints=2,
+                              tour_steps=400)
+PROTOCOLS = {
+    "ant": SUITE_PROTOCOL,
+    "humanoid": SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0)),
+    "halfcheetah": SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0), radius=1.0),
+}
+
+
+def brax_names() -> tuple[str, ...]:
+    return tuple(sorted(n for n in brax_envs._envs if n not in ("amoeba", "planar", "fast")))
+
+
+class SuiteEnv(Env):
+    """A Brax env with a SAGS ``TaskSpec``.
+
+    Args:
+      name: a registered Brax env (``brax_names()``).
+      features: ``xy`` (torso position, default; ``x`` for 1-D envs), ``xy_vel`` (position
+        and velocity; ``x_vel``), or ``obs`` (the whole observation: no planning).
+      backend: a Brax backend (``BACKENDS``); default the fastest measured here.
+      random_start: Brax's reset noise on the initial pose (True, default) or none.
+      terminate: keep Brax's early termination (off by default).
+      **kwargs: passed to the Brax env's constructor.
+    """
+
+    def __init__(self, name: str, features: str | None = None, backend: str | None = None,
+                 random_start: bool = True, terminate: bool = False, **kwargs):
+        if name not in brax_envs._envs:
+            raise InputError(f"unknown env {name!r}; allowed: {', '.join(env_names())}")
+        backend = backend or DEFAULT_BACKEND.get(name, "mjx")
+        if backend not in BACKENDS:
+            raise InputError(f"unknown backend {backend!r} for {name}; allowed: "
+                             f"{', '.join(BACKENDS)}")
+        cls = brax_envs._envs[name]
+        params = inspect.signature(cls.__init__).parameters
+        opts = dict(kwargs)
+        if "terminate_when_unhealthy" in params:
+            opts.setdefault("terminate_when_unhealthy", bool(terminate))
+        if not random_start and "reset_noise_scale" in params:
+            opts["reset_noise_scale"] = 0.0
+        if "exclude_current_positions_from_observation" in params:
+            if not opts.get("exclude_current_positions_from_observation", True):
+                raise InputError("the suite's observations exclude the current position "
+                                 "(the encoder gets it from the physics state)")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                self._env = cls(backend=backend, **opts)
+            except (KeyError, ValueError, NotImplementedError) as e:
+                raise InputError(f"env {name!r} has no backend {backend!r} ({e}); "
+                                 f"allowed: {', '.join(BACKENDS)}") from None
+        self.name, self.backend_name = name, backend
+        self.random_start, self.terminate = bool(random_start), bool(terminate)
+        one_d = name in ONE_D
+        pos_names = ("x",) if one_d else ("x", "y")
+        p = len(pos_names)
+        kinds = ("x", "x_vel", "obs") if one_d else ("xy", "xy_vel", "obs")
+        feature = features or kinds[0]
+        if feature == "xy" and one_d:
+            feature = "x"  # the generic default name maps to the 1-D plane
+        pos = lambda s: s.pipeline_state.q[..., :p]
+        if feature == kinds[0]:
+            feats, names, zero = pos, pos_names, ()
+        elif feature == kinds[1]:
+            feats = lambda s: jnp.concatenate([pos(s), s.pipeline_state.qd[..., :p]], -1)
+            names, zero = pos_names + tuple(f"v{n}" for n in pos_names), tuple(range(p, 2 * p))
+        elif feature == "obs":
+            feats, names, zero = (lambda s: s.obs), tuple(
+                f"obs{i}" for i in range(self._env.observation_size)), ()
+        else:
+            raise feature_error(name, feature, kinds)
+        self.feature = feature
+        self.spec = TaskSpec(
+            name=name, feature=feature, feature_names=names, features=feats,
+            position_names=pos_names, position=pos,
+            goal_dims=None if feature == "obs" else tuple(range(p)), zero_dims=zero,
+            bounds=None, protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
+            latent_scale=10.0, reward_scale=100.0, episode_length=200,
+            render=RenderSpec(lambda: self._env.sys.mj_model,
+                              lambda s: s.pipeline_state.q, ("track", "side"), track=True),
+            start_names=pos_names)
+
+    # -- Brax Env API --
+    def reset(self, rng: jax.Array) -> State:
+        state = self._env.reset(rng)
+        return self._clean(state, state, jnp.zeros((), jnp.float32))
+
+    def reset_at(self, rng: jax.Array, start: jax.Array) -> State:
+        """Reset with the torso at ``start`` (its position entries): the observation is
+        unchanged, since it excludes the current position."""
+        state = self._env.reset(rng)
+        ps = state.pipeline_state
+        q = ps.q.at[: self.spec.position_size].set(jnp.asarray(start, jnp.float32))
+        ps = self._env.pipeline_init(q, ps.qd)
+        return self._clean(state.replace(pipeline_state=ps), state, jnp.zeros((), jnp.float32))
+
+    def step(self, state: State, action: jax.Array) -> State:
+        nxt = self._env.step(state, jnp.clip(action, -1.0, 1.0))
+        ps = nxt.pipeline_state
+        bad = ~(_finite(ps.q) & _finite(ps.qd) & _finite(nxt.obs))
+        stop = bad | (state.info["bad"] > 0)
+        if self.terminate:
+            stop = stop | (state.done > 0)
+        out = jax.tree.map(lambda new, old: jnp.where(stop, old, new), nxt, state)
+        return self._clean(out, state, jnp.maximum(state.info["bad"], bad.astype(jnp.float32)))
+
+    def _clean(self, state: State, prev: State, bad) -> State:
+        """Same keys and dtypes from reset on; reward 0 (SAGS brings its own)."""
+        done = state.done if self.terminate else jnp.zeros((), jnp.float32)
+        info = {**prev.info, "bad": bad}
+        return state.replace(reward=jnp.zeros((), jnp.float32),
+                             done=jnp.asarray(done, jnp.float32), info=info)
+
+    @property
+    def observation_size(self) -> int:
+        return self._env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return self._env.action_size
+
+    @property
+    def backend(self) -> str:
+        return self.backend_name
+
+    @property
+    def dt(self):
+        return self._env.dt
+
+    @property
+    def sys(self):
+        return self._env.sys
+
+
+def _finite(x) -> jax.Array:
+    return jnp.all(jnp.isfinite(x) & (jnp.abs(x) < BLOW_UP))
+
+
+def env_names() -> tuple[str, ...]:
+    from sags_brax.envs import ENV_NAMES
+
+    return ENV_NAMES

@@ -1,0 +1,81 @@
+"""The continuous SAGS learner (soft actor-critic) against probes with known answers."""
+
+import math
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sags_brax.agents.sac import SACLearner, tanh_log_prob
+from sags_brax.buffer import Batch
+from sags_brax.config import Config
+
+
+def test_tanh_log_prob_by_hand():
+    u, mean, std = 0.5, 0.2, 0.5
+    log_n = -0.5 * ((u - mean) / std) ** 2 - math.log(std) - 0.5 * math.log(2 * math.pi)
+    want = log_n - math.log(1 - math.tanh(u) ** 2)
+    got = tanh_log_prob(jnp.array([u]), jnp.array([mean]), jnp.log(jnp.array([std])))
+    np.testing.assert_allclose(float(got), want, rtol=1e-5)
+    # two dimensions sum
+    got2 = tanh_log_prob(jnp.array([u, u]), jnp.array([mean, mean]),
+                         jnp.log(jnp.array([std, std])))
+    np.testing.assert_allclose(float(got2), 2 * want, rtol=1e-5)
+
+
+M, C = 0.3, 10.0  # the bandit's best action and curvature: r(a) = -C (a - M)^2
+
+
+def _bandit(alpha_mode="fixed", target_entropy=None, updates=3000):
+    """A one-step continuous bandit (discount 0): r(a) = -C (a - M)^2. Its soft-optimal
+    policy is pi(a) ∝ exp(r(a) / alpha), a Gaussian of mean M and variance alpha / (2 C)
+    (well inside (-1, 1), so tanh squashing barely matters); Q(a) = r(a)."""
+    cfg = Config(skills=1, discount=0.0, alpha=0.1, lr=3e-3, hidden_layers=2, hidden_size=64,
+                 alpha_mode=alpha_mode, target_entropy=target_entropy, tau=0.05)
+    env = SimpleNamespace(observation_size=1, action_size=1)
+    learner = SACLearner(cfg, env)
+    state = learner.init(jax.random.PRNGKey(0))
+    B = 256
+
+    def one(st, k):
+        ka, ku = jax.random.split(k)
+        act = jax.random.uniform(ka, (B, 1), minval=-1.0, maxval=1.0)
+        ones = jnp.ones((B, 1))
+        batch = Batch(obs=ones, next_obs=ones, feat=ones, next_feat=ones, a=ones, c=ones,
+                      action=act, reward=-C * (act[:, 0] - M) ** 2)
+        return learner.update(st, batch, ku)
+
+    state, metrics = jax.jit(lambda s: jax.lax.scan(one, s, jax.random.split(
+        jax.random.PRNGKey(1), updates)))(state)
+    return learner, state, metrics
+
+
+def test_sac_learns_the_soft_optimal_bandit_policy():
+    learner, state, _ = _bandit()
+    params = learner.policy_params(state)
+    obs, w = jnp.ones((4000, 1)), jnp.ones((4000, 1))
+    a, _, _ = learner.act(params, obs, w, jax.random.PRNGKey(2), 0.1)  # training temperature
+    a = np.asarray(a[:, 0])
+    want_std = math.sqrt(0.1 / (2 * C))  # 0.0707
+    assert abs(a.mean() - M) < 0.03, a.mean()
+    assert abs(a.std() - want_std) < 0.25 * want_std, (a.std(), want_std)
+    # the critic: Q(a) = r(a) near the optimum
+    for x in (0.1, 0.3, 0.5):
+        q = learner._q(state.critic, state.obs_stats, obs[:1], w[:1], jnp.array([[x]]))
+        np.testing.assert_allclose(np.asarray(q[0]), -C * (x - M) ** 2, atol=0.05)
+    # temperature 0 acts deterministically at the mean
+    a0, _, ent0 = learner.act(params, obs[:3], w[:3], jax.random.PRNGKey(3), 0.0)
+    assert np.allclose(np.asarray(a0), np.asarray(a0)[0]) and abs(float(a0[0, 0]) - M) < 0.03
+    assert float(jnp.abs(ent0).max()) == 0.0
+
+
+def test_tuned_temperature_reaches_the_target_entropy():
+    # entropy of the optimal Gaussian is 0.5 log(2 pi e alpha / (2C)): the tuned alpha
+    # must move until the policy's entropy is the target (-1.5 nats: alpha about 0.058).
+    learner, state, metrics = _bandit("tuned", target_entropy=-1.5, updates=4000)
+    ent = float(np.mean(np.asarray(metrics["policy_entropy"])[-500:]))
+    assert abs(ent - (-1.5)) < 0.25, ent
+    alpha = float(metrics["alpha"][-1])
+    want_alpha = 2 * C * math.exp(2 * -1.5) / (2 * math.pi * math.e)
+    assert 0.5 * want_alpha < alpha < 2.0 * want_alpha, (alpha, want_alpha)
