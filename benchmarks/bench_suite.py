@@ -33,6 +33,8 @@ What is timed:
   epoch, so the two alternate (Brax epoch, SAGS step, Brax epoch, ...) and a change in the
   machine's load hits both alike. Each SAGS step is paired with the Brax epoch just before
   it; the ratio SAGS / Brax is given per pair and as the median of the pairs.
+- Brax's evaluator (outside its timing anyway) is replaced by a pass-through unless
+  ``--brax-eval``: compiling its eval rollout took minutes on the shared 2-core machine.
 
 ``--quick`` (about 2-4 minutes, mostly compilation): 100-step episodes, 3 repeats; the
 update rate per env step is unchanged. Compilation (several MJX rollouts: SAGS's step,
@@ -53,6 +55,18 @@ from sags_brax.config import Config
 from sags_brax.train import make_train
 
 GOAL = 0.9  # the issue's target: SAGS >= 0.9 x Brax SAC's throughput
+
+
+class _NoEval:
+    """Stands in for ``brax.training.acting.Evaluator`` (unless ``--brax-eval``): passes
+    the training metrics through, so ``progress_fn`` still gets ``training/sps`` without
+    an eval rollout to compile and run. Brax's training epochs are unchanged."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def run_evaluation(self, policy_params, training_metrics, aggregate_episodes=True):
+        return dict(training_metrics)
 
 
 def sags_trainer(args, q_updates: int):
@@ -85,8 +99,11 @@ def main() -> None:
                    help="replay capacity in transitions, both sides")
     p.add_argument("--brax-activation", choices=("elu", "relu"), default="elu",
                    help="Brax SAC's hidden activation (ours is ELU; Brax's default relu)")
+    p.add_argument("--brax-eval", action="store_true",
+                   help="run Brax's own evaluator after each epoch (outside its timing; "
+                        "default: skipped, which saves compiling its eval rollout)")
     p.add_argument("--eval-envs", type=int, default=1,
-                   help="Brax's eval envs after each epoch (outside its timing)")
+                   help="Brax's eval envs with --brax-eval")
     args = p.parse_args()
     args.repeats = args.repeats or (3 if args.quick else 4)
     args.episode_length = args.episode_length or (100 if args.quick else 200)
@@ -123,8 +140,8 @@ def main() -> None:
 
     def progress(step, metrics):
         if "training/sps" not in metrics:  # the initial eval, before any training
-            print(f"Brax: initial eval done at {time.perf_counter() - t_start:.0f} s",
-                  flush=True)
+            print(f"Brax: set up (init, env reset{', eval' if args.brax_eval else ''}) at "
+                  f"{time.perf_counter() - t_start:.0f} s", flush=True)
             return
         box["epochs"] += 1
         first = box["epochs"] == 1  # Brax's first epoch includes its compilation
@@ -142,13 +159,19 @@ def main() -> None:
               f"steps/s{' (with compile, dropped)' if first else ''}; then SAGS step "
               f"{dt:.2f} s = {E * T / dt:,.0f} env steps/s", flush=True)
 
+    evaluator = sac.acting.Evaluator
+    if not args.brax_eval:
+        sac.acting.Evaluator = _NoEval  # this process only: no eval rollout to compile
     t0 = time.perf_counter()
-    sac.train(environment=env, num_timesteps=num_timesteps, episode_length=T,
-              num_envs=E, num_eval_envs=args.eval_envs, learning_rate=3e-4,
-              discounting=0.99, seed=0, batch_size=256, num_evals=epochs + 1,
-              normalize_observations=True, reward_scaling=1.0, tau=0.005,
-              min_replay_size=min_replay, max_replay_size=args.buffer_size,
-              grad_updates_per_step=g, network_factory=factory, progress_fn=progress)
+    try:
+        sac.train(environment=env, num_timesteps=num_timesteps, episode_length=T,
+                  num_envs=E, num_eval_envs=args.eval_envs, learning_rate=3e-4,
+                  discounting=0.99, seed=0, batch_size=256, num_evals=epochs + 1,
+                  normalize_observations=True, reward_scaling=1.0, tau=0.005,
+                  min_replay_size=min_replay, max_replay_size=args.buffer_size,
+                  grad_updates_per_step=g, network_factory=factory, progress_fn=progress)
+    finally:
+        sac.acting.Evaluator = evaluator
     brax_total = time.perf_counter() - t0
     brax_compile = marks["first"] - T * E / statistics.median(brax_sps)  # less 1 epoch
 
@@ -156,7 +179,7 @@ def main() -> None:
     n = min(len(brax_sps), len(sags_s))
     sags_env = [E * T / s for s in sags_s[:n]]
     brax_env = brax_sps[:n]
-    ratios = [a / b for a, b in zip(sags_env, brax_env)]
+    ratios = [a / b for a, b in zip(sags_env, brax_env, strict=True)]
     sags_grad = [q_updates / s for s in sags_s[:n]]
     sags_all = [(q_updates + cfg.encoder_updates) / s for s in sags_s[:n]]
     brax_grad = [s / E * g for s in brax_env]
@@ -179,8 +202,8 @@ def main() -> None:
           f"{med(ratios):.2f} (min {min(ratios):.2f}, max {max(ratios):.2f}): {verdict} "
           f"the >= {GOAL}x goal")
     print(f"compile: SAGS {sags_compile:.0f} s (init + 1 step); Brax about "
-          f"{brax_compile:.0f} s (first epoch less one steady epoch; its prefill and eval "
-          f"compile outside that); Brax sac.train call {brax_total:.0f} s; whole run "
+          f"{brax_compile:.0f} s (its prefill and first epoch, less one steady epoch); "
+          f"Brax sac.train call {brax_total:.0f} s; whole run "
           f"{time.perf_counter() - t_start:.0f} s")
 
 

@@ -26,7 +26,6 @@ import time
 import traceback
 
 import jax
-import jax.numpy as jnp
 
 import sags_brax
 from sags_brax.envs.suite import BACKENDS, DEFAULT_BACKEND

@@ -4,7 +4,8 @@ Quick start::
 
     import sags_brax
     agent = sags_brax.train(sags_brax.Config(skills=8), out="runs/a8")
-    obs, arrived = agent.reach([0.5, -0.3])
+    records, arrived = agent.reach([0.5, -0.3])    # records["pos"]: the path
+    ant = sags_brax.train(sags_brax.Config.for_env("ant"), out="runs/ant")
 """
 
 import contextlib as _contextlib

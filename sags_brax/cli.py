@@ -63,7 +63,12 @@ def parse_waypoints(text: str):
     items = text.replace(";", " ").split()
     if not items:
         raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
-    return [parse_point(t, "waypoint") for t in items]
+    pts = [parse_point(t, "waypoint") for t in items]
+    for t, pt in zip(items, pts, strict=True):
+        if len(pt) != len(pts[0]):
+            raise UsageError(f"malformed waypoint {t!r}: expected {len(pts[0])} numbers like "
+                             f"{items[0]!r}")
+    return pts
 
 
 def parse_vector(text: str, what: str):
@@ -221,6 +226,7 @@ def cmd_plan(args) -> int:
     from sags_brax.agent import load
 
     agent = load(args.run)
+    agent.spec.check_points(wps, "goal" if args.goal else "waypoint")
     radius = agent.spec.protocol.radius if args.radius is None else args.radius
     recs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=radius,
                                  key=jax.random.PRNGKey(args.seed), alpha=args.alpha,

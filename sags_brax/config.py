@@ -147,8 +147,8 @@ class Config:
         ``1 / n``; the L2 term's, ``lambda_L * |dl_i| / ||dl||_2``, with about
         ``lambda_L / sqrt(n)``. ``lambda_L = sqrt(8 / n)`` keeps their ratio at its value
         for 8 skills and lambda_L = 1, where the defaults were tuned. With lambda_L = 1
-        at 2 skills the latent kept growing and coverage and goal steps fell short (README,
-        "How the defaults were chosen", two skills)."""
+        at 2 skills the latent kept growing and coverage and goal steps fell short
+        (docs/amoeba_experiments.md, "How the defaults were chosen", two skills)."""
         if self.lambda_l is not None:
             return float(self.lambda_l)
         return math.sqrt(8.0 / self.skills)

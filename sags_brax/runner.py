@@ -221,11 +221,15 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
     if progress:
         summary = f"done: {config.iterations} iterations, {config.iterations * steps_per_iter:,} "\
                   f"env steps in {train_wall:.1f} s"
+        bad = int(state.bad_episodes)
+        if bad:
+            summary += f"; {bad} episodes dropped for a physics blow-up"
         if agent.eval:
             e = agent.eval
-            summary += (f"; goal_hit {e['goal_hit']:.2f} goal_end {e['goal_end']:.2f} "
-                        f"goal_steps {e['goal_steps']:.1f} coverage {e['coverage']:.2f} "
-                        f"log_q {e['log_q']:.3f}")
+            summary += "; " + " ".join(
+                f"{k} {e[k]:.{d}f}" for k, d in (("goal_hit", 2), ("goal_end", 2),
+                                                  ("goal_steps", 1), ("coverage", 2),
+                                                  ("log_q", 3)) if e.get(k) is not None)
         print(summary, file=sys.stderr)
     return agent
 

@@ -75,8 +75,10 @@ def drop_bad(bad: jax.Array, *episodes):
                  for x in episodes)
 
 
-def make_train(config: Config, env=None):
-    """Build ``init(key) -> TrainState`` and ``step(state) -> (state, metrics)``."""
+def make_train(config: Config, env=None, relabel_pass: str | None = None):
+    """Build ``init(key) -> TrainState`` and ``step(state) -> (state, metrics)``.
+    ``relabel_pass`` (``buffer`` or ``batch``) forces how relabelling is done (tests);
+    by default the cheaper one."""
     cfg = config
     env = env if env is not None else make_env(cfg)
     spec = env.spec
@@ -90,8 +92,11 @@ def make_train(config: Config, env=None):
     # encoder. It is done by one encoder pass over the whole buffer ((T + 1) states per
     # episode) or on each sampled batch (2 states per transition), whichever is fewer.
     buffer_states = cfg.buffer_episodes * (T + 1)
-    relabel_buffer = cfg.relabel and buffer_states <= 2 * cfg.q_updates * cfg.batch_size
-    relabel_batch = cfg.relabel and not relabel_buffer
+    if relabel_pass is None:
+        cheaper = buffer_states <= 2 * cfg.q_updates * cfg.batch_size
+        relabel_pass = "buffer" if cheaper else "batch"
+    relabel_buffer = cfg.relabel and relabel_pass == "buffer"
+    relabel_batch = cfg.relabel and relabel_pass == "batch"
 
     def L(params, feat):
         return encode(nets.encoder, params, feat, latent_scale)

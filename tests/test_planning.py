@@ -43,16 +43,20 @@ def oracle_policy():
         nxt = jax.vmap(lambda a: amoeba_dynamics(pose, a))(table)
         return 100.0 * (nxt[:, :2] - pose[:2]) @ w[:2]
 
-    return Policy(env, table, q_fn, lambda obs: obs[..., :2])
+    def act(obs, w, key, temperature):  # greedy on Q
+        return table[jnp.argmax(q_fn(obs, w))]
+
+    return Policy(env, act, lambda feat: feat[..., :2])
 
 
 @pytest.mark.parametrize("rule", ["direction", "paper", "argmax"])
 def test_closed_loop_reaches_goal_with_oracle(rule):
     pol = oracle_policy()
     goal = jnp.array([[0.5, -0.3]])
-    obs, reached = jax.jit(lambda k: follow_waypoints(pol, goal, 400, 0.05, k, 0.0, rule))(
-        jax.random.PRNGKey(0))
-    assert obs.shape == (401, 4)
+    recs, reached = jax.jit(lambda k: follow_waypoints(pol, goal, 400, 0.05, k, 0.0, rule,
+                                                       jnp.zeros(3)))(jax.random.PRNGKey(0))
+    obs = recs["obs"]
+    assert obs.shape == (401, 4) and recs["pos"].shape == (401, 2)
     assert int(reached[0]) >= 0
     assert np.linalg.norm(obs[-1, :2] - goal[0]) < 0.05  # and it stays there
     if rule == "direction":
@@ -63,7 +67,9 @@ def test_closed_loop_reaches_goal_with_oracle(rule):
 def test_waypoints_switch_in_order():
     pol = oracle_policy()
     wps = jnp.array([[0.3, 0.0], [0.3, 0.3], [-0.2, 0.3]])
-    obs, reached = follow_waypoints(pol, wps, 300, 0.05, jax.random.PRNGKey(0), 0.0)
+    recs, reached = follow_waypoints(pol, wps, 300, 0.05, jax.random.PRNGKey(0), 0.0,
+                                     start=jnp.zeros(3))
+    obs = recs["obs"]
     r = np.asarray(reached)
     assert (r >= 0).all() and r[0] < r[1] < r[2]
     for i, t in enumerate(r):

@@ -120,7 +120,7 @@ def test_divergence_guard_stops_and_keeps_last_good(tmp_path):
     ckpts = checkpoint.list_checkpoints(out)
     assert ckpts and ckpts[-1].endswith(f"ckpt_{bad_iter - 1:08d}.msgpack")
     state = final_state(out)
-    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.q_params))
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.agent.q))
     log = [json.loads(line) for line in open(os.path.join(out, "metrics.jsonl"))]
     assert len(log) == bad_iter - 1
 

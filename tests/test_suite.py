@@ -55,16 +55,24 @@ def test_reset_at_moves_the_torso_and_keeps_the_observation():
     np.testing.assert_allclose(np.asarray(s1.obs), np.asarray(s0.obs), atol=1e-6)
 
 
-def test_a_blow_up_is_flagged_and_frozen():
+@pytest.mark.parametrize("field,value", [("qvel", float("nan")), ("qpos", 2e6)])
+def test_a_blow_up_is_flagged_and_frozen(field, value):
+    # NaN or a value past BLOW_UP in MJX's own state (qpos / qvel; Brax mirrors them in
+    # q / qd)
     env = sags_brax.make("ant")
     s = env.reset(jax.random.PRNGKey(0))
     ps = s.pipeline_state
-    s = s.replace(pipeline_state=ps.replace(qd=ps.qd.at[0].set(jnp.nan)))
-    nxt = jax.jit(env.step)(s, jnp.zeros(env.action_size))
+    mirror = {"qvel": "qd", "qpos": "q"}[field]
+    ps = ps.replace(**{field: getattr(ps, field).at[0].set(value),
+                       mirror: getattr(ps, mirror).at[0].set(value)})
+    step = jax.jit(env.step)
+    nxt = step(s.replace(pipeline_state=ps), jnp.zeros(env.action_size))
     assert float(nxt.info["bad"]) == 1.0
-    later = jax.jit(env.step)(nxt, jnp.ones(env.action_size))
+    later = step(nxt, jnp.ones(env.action_size))
     assert float(later.info["bad"]) == 1.0  # stays flagged
     np.testing.assert_array_equal(np.asarray(later.obs), np.asarray(nxt.obs))  # frozen
+    fine = step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(env.action_size))
+    assert float(fine.info["bad"]) == 0.0
 
 
 def test_terminate_option_keeps_brax_termination():

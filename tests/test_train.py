@@ -26,13 +26,14 @@ def tree_equal(a, b):
 
 def test_target_network_really_refreshes():
     _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=5))
-    assert int(s1.q_steps) == 10 and tree_equal(s1.target_params, s1.q_params)
+    q1 = s1.agent  # the soft-Q learner's state
+    assert int(q1.steps) == 10 and tree_equal(q1.target, q1.q)
     s0, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=7))
     # refreshed once (after update 7): neither the initial nor the latest parameters
-    assert not tree_equal(s1.target_params, s1.q_params)
-    assert not tree_equal(s1.target_params, s0.q_params)
+    assert not tree_equal(s1.agent.target, s1.agent.q)
+    assert not tree_equal(s1.agent.target, s0.agent.q)
     _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=11))
-    assert tree_equal(s1.target_params, s0.q_params)
+    assert tree_equal(s1.agent.target, s0.agent.q)
 
 
 @pytest.mark.parametrize("relabel", [True, False])
@@ -41,7 +42,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
     from sags_brax.skills import sags_reward
 
     cfg = tiny_config(relabel=relabel, encoder_lr=1e-2, q_updates=1)
-    init, step = make_train(cfg)
+    init, step = make_train(cfg, relabel_pass="buffer")
     s0 = init(jax.random.PRNGKey(0))
     s1, _ = jax.jit(step)(s0)
     s2, _ = jax.jit(step)(s1)
@@ -52,7 +53,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
     nets = make_networks(cfg, make_env(cfg))
 
     def r_with(params):
-        lat = encode(nets.encoder, params, b.obs, cfg.encoder_features, cfg.latent_scale)
+        lat = encode(nets.encoder, params, b.feat, cfg.latent_scale)
         return sags_reward(b.a[:, None], b.c[:, None], lat[:, :-1], lat[:, 1:],
                            cfg.reward_scale, cfg.sigmoid_floor)
 
@@ -71,6 +72,30 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
                                    atol=TOL)
 
 
+def test_relabelling_by_batch_equals_relabelling_the_buffer():
+    """The two relabelling passes give the updates the same rewards: after two iterations
+    (the second relabels the first's episodes with a moved encoder) the Q-networks agree."""
+    cfg = tiny_config(relabel=True, encoder_lr=1e-2, q_updates=3)
+    out = []
+    for how in ("buffer", "batch"):
+        init, step = make_train(cfg, relabel_pass=how)
+        s = init(jax.random.PRNGKey(0))
+        jstep = jax.jit(step)
+        s, _ = jstep(s)
+        s, m = jstep(s)
+        out.append((s, m))
+    (sb, mb), (sa, ma) = out
+    for x, y in zip(jax.tree.leaves(sb.agent.q), jax.tree.leaves(sa.agent.q), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(float(mb["q_loss"]), float(ma["q_loss"]), rtol=1e-3)
+    # and not trivially: without relabelling the second iteration's losses differ
+    init, step = make_train(cfg.replace(relabel=False))
+    s = init(jax.random.PRNGKey(0))
+    s, _ = jax.jit(step)(s)
+    _, m0 = jax.jit(step)(s)
+    assert abs(float(m0["q_loss"]) - float(mb["q_loss"])) > 1e-3 * abs(float(mb["q_loss"]))
+
+
 def test_same_seed_same_metrics_other_seed_differs():
     runs = [sags_brax.train(tiny_config(seed=s), progress=False, evaluate_at_end=False).metrics
             for s in (0, 0, 1)]
@@ -84,9 +109,10 @@ def test_short_training_beats_untrained_on_goal_hit():
     protocol = EvalProtocol(goals=30, tours=2)
     init, _ = make_train(cfg)
     s0 = init(jax.random.PRNGKey(cfg.seed))
-    untrained = evaluate(Agent(cfg, s0.q_params, s0.enc_params), seed=7, protocol=protocol)
+    untrained = evaluate(Agent(cfg, s0.agent.q, s0.enc_params), seed=7, protocol=protocol,
+                         chance=False)
     trained = sags_brax.train(cfg, progress=False, evaluate_at_end=False)
-    ev = evaluate(trained, seed=7, protocol=protocol)
+    ev = evaluate(trained, seed=7, protocol=protocol, chance=False)
     assert untrained["goal_hit"] <= 0.2
     assert ev["goal_hit"] >= 0.6 and ev["goal_hit"] > untrained["goal_hit"] + 0.4
     assert ev["coverage"] > untrained["coverage"] + 0.2

@@ -36,6 +36,7 @@ from sags_brax.envs.spec import RenderSpec
 ASSETS = Path(__file__).resolve().parent.parent.parent / "assets"
 MODEL_PATH = ASSETS / "planar_body.xml"
 N_FRAMES = 5  # physics substeps per control step
+VEL_SCALE = 2.5  # the xy_vel features' velocity, scaled so that full speed (0.4 /s) is 1
 
 
 def model_path() -> Path:
@@ -64,7 +65,7 @@ class PlanarBody(PipelineEnv):
       random_start: start each episode at a uniform position in [-1, 1]^2 with a uniform
         heading, at rest, instead of the origin with heading 0.
       features: what the encoder sees: ``xy`` (default), ``xy_vel`` (position and
-        velocity; goals ask for zero velocity) or ``obs``.
+        velocity, the velocity times ``VEL_SCALE``; goals ask for zero velocity) or ``obs``.
     """
 
     FEATURES = ("xy", "xy_vel", "obs")
@@ -75,7 +76,7 @@ class PlanarBody(PipelineEnv):
                             "random_start, features")
         self.feature = features
         self.spec = arena_spec("planar", features, lambda s: s.obs, self.pose,
-                               velocity_fn=lambda s: s.pipeline_state.qd[..., :2],
+                               velocity_fn=lambda s: VEL_SCALE * s.pipeline_state.qd[..., :2],
                                render=RenderSpec(load_mj_model, self.pose, ("top", "angled")))
         with warnings.catch_warnings():  # Brax's "System is not maintained" notice
             warnings.simplefilter("ignore", UserWarning)

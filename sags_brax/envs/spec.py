@@ -137,7 +137,12 @@ class TaskSpec:
         """``[k, P]`` finite points of the position plane inside the bounds, else a one-line
         ``InputError`` naming the bad point and what is allowed."""
         p = self.position_size
-        arr = np.asarray(points, np.float32)
+        try:
+            arr = np.asarray(points, np.float32)
+        except (TypeError, ValueError):
+            raise InputError(f"{what} must be points of {p} numbers "
+                             f"({', '.join(self.position_names)}) for {self.name}, got "
+                             f"{points!r}") from None
         if arr.ndim == 1:
             arr = arr[None]
         if arr.ndim != 2 or arr.shape[1] != p or arr.shape[0] < 1:

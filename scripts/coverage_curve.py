@@ -1,0 +1,74 @@
+"""Coverage against env steps from a run's checkpoints (``sags-brax train`` keeps the last
+``keep_checkpoints``; raise it, e.g. ``--set keep_checkpoints=100``, to keep the curve).
+
+    python scripts/coverage_curve.py --run runs/ant-n8-s0 [--seed 1000] [--out curve]
+
+Evaluates every checkpoint with the env's coverage protocol (random skills' rollouts, no
+goals; the rollouts compile once for all checkpoints) and writes ``OUT.json`` (one row per
+checkpoint: iteration, env steps, coverage, coverage_cells, displacement) and ``OUT.png``,
+with the random policy's coverage as a dashed line (default OUT: RUN/coverage_curve).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run", required=True)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--out", help="output path without extension (default RUN/coverage_curve)")
+    args = p.parse_args(argv)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import sags_brax
+    from sags_brax.agent import Agent
+    from sags_brax.checkpoint import list_checkpoints, restore_params
+    from sags_brax.evaluation import evaluate
+
+    agent = sags_brax.load(args.run)  # the config, env and networks
+    cfg = agent.config
+    proto = agent.spec.protocol.replace(goals=0, tours=0)
+    steps_per_iter = cfg.num_envs * cfg.episode_length
+    rows, random_cov = [], None
+    for path in list_checkpoints(args.run):
+        it = int(re.search(r"ckpt_(\d{8})", path).group(1))
+        pp, ep = restore_params(path, cfg)
+        ev = evaluate(Agent(cfg, pp, ep, agent.env), args.seed, proto, chance=random_cov is None)
+        if random_cov is None:
+            random_cov = ev["random_policy"]["coverage"]
+        rows.append({"iteration": it, "env_steps": it * steps_per_iter,
+                     "coverage": ev["coverage"], "coverage_cells": ev["coverage_cells"],
+                     "displacement": ev["displacement"]})
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    if not rows:
+        print(f"no checkpoints in {args.run}", file=sys.stderr)
+        return 1
+    out = args.out or os.path.join(args.run, "coverage_curve")
+    with open(out + ".json", "w") as fh:
+        json.dump({"run": args.run, "seed": args.seed, "random_policy_coverage": random_cov,
+                   "rows": rows}, fh, indent=1)
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot([r["env_steps"] for r in rows], [r["coverage"] for r in rows], "o-", label="SAGS")
+    ax.axhline(random_cov, ls="--", c="grey", label="random policy")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("coverage" + (" (cells)" if agent.spec.bounds is None else ""))
+    ax.set_title(f"{cfg.env}, {cfg.skills} skills, seed {cfg.seed}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out + ".png", dpi=100)
+    print(out + ".json", out + ".png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
