@@ -4,11 +4,13 @@ Figures and metrics need many rollouts at once (64 random skills, 11 interpolati
 for each of many skill pairs, a grid of encoder gradients). Each kernel here is one
 ``jax.jit`` of a ``jax.vmap`` over the batch, with the agent's parameters as arguments:
 it compiles once per batch shape and static option (steps, rule; the temperature, the
-radius and the random-action flag are arguments), then runs at device speed. Rollouts return records (``sags_brax.planning``): dicts of numpy arrays
-``obs``, ``feat`` (the encoder's features), ``pos`` (the position plane of
-``env.spec``) and, for envs that can be filmed, ``qpos``, each ``[B, steps + 1, ...]``. Kernels are shared by all agents of the same structure (config but for
-seed and iterations, env class and options), so a second seed's
-agent compiles nothing new.
+radius and the random-action flag are arguments), then runs at device speed.
+
+Rollouts return records (``sags_brax.planning``): dicts of numpy arrays ``obs``, ``feat``
+(the encoder's features), ``pos`` (the position plane of ``env.spec``) and, for envs that
+can be filmed, ``qpos``, each ``[B, steps + 1, ...]``. Kernels are shared by all agents of
+the same structure (config but for seed and iterations, env class and options), so a
+second seed's agent compiles nothing new.
 """
 
 from __future__ import annotations

@@ -113,10 +113,8 @@ def restore_params(path: str, config):
     """``(policy_params, enc_params)`` from a checkpoint, for inference."""
     import jax
 
-    from sags_brax.train import make_train
-
     from sags_brax.agents import make_learner
-    from sags_brax.train import make_env
+    from sags_brax.train import make_env, make_train
 
     env = make_env(config)
     init, _ = make_train(config, env)

@@ -19,9 +19,9 @@ import time
 import jax
 
 from sags_brax import checkpoint
+from sags_brax.agents import make_learner
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
-from sags_brax.agents import make_learner
 from sags_brax.train import make_env, make_train
 
 # A latent step larger than this (in scaled latent units) counts as an explosion: healthy

@@ -11,8 +11,9 @@ import sags_brax
 from sags_brax.errors import InputError
 
 
-@pytest.mark.parametrize("name,feat,pos", [("ant", 2, 2), ("halfcheetah", 1, 1),
-                                           ("humanoid", 2, 2)])
+@pytest.mark.parametrize("name,feat,pos", [
+    ("ant", 2, 2), ("halfcheetah", 1, 1),
+    pytest.param("humanoid", 2, 2, marks=pytest.mark.slow)])  # humanoid compiles for minutes
 def test_suite_env_resets_and_steps(name, feat, pos):
     env = sags_brax.make(name)
     spec = env.spec
@@ -75,6 +76,7 @@ def test_a_blow_up_is_flagged_and_frozen(field, value):
     assert float(fine.info["bad"]) == 0.0
 
 
+@pytest.mark.slow
 def test_terminate_option_keeps_brax_termination():
     env = sags_brax.make("humanoid", terminate=True)
     s = jax.jit(env.reset)(jax.random.PRNGKey(0))

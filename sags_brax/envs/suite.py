@@ -25,9 +25,11 @@ from sags_brax.envs.spec import EvalProtocol, RenderSpec, TaskSpec, feature_erro
 from sags_brax.errors import InputError
 
 # Backends Brax offers; the default per env is the fastest measured on a 2-core CPU
-# (README, "Suite"): mjx for the MuJoCo-model envs.
+# (benchmarks/bench_suite_env.py, benchmarks/README.md, 64 envs): ant mjx (12.8k steps/s,
+# spring 12.0k: within noise), halfcheetah spring (6.4k against mjx's 3.1k), humanoid mjx
+# (7.5k, spring 5.7k).
 BACKENDS = ("mjx", "spring", "positional", "generalized")
-DEFAULT_BACKEND = {"ant": "mjx", "halfcheetah": "mjx", "humanoid": "mjx"}
+DEFAULT_BACKEND = {"ant": "mjx", "halfcheetah": "spring", "humanoid": "mjx"}
 # Envs whose motion is along x only (the position plane is 1-D).
 ONE_D = ("halfcheetah", "hopper", "walker2d", "swimmer")
 # A value this large in the physics state counts as a blow-up.
