@@ -104,6 +104,18 @@ class Agent:
         return self.follow(g, max_steps, radius, key, alpha, rule, start)
 
 
+def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
+    """The agent of ``config`` as initialised from ``seed`` (default ``config.seed``): what
+    training starts from, the chance level of the eval's ``untrained`` row."""
+    from sags_brax.train import init_networks
+
+    env = env if env is not None else make_env(config)
+    nets = make_networks(config, env)
+    state, enc_params, _ = init_networks(
+        nets, env.spec, jax.random.PRNGKey(config.seed if seed is None else seed))
+    return Agent(config, nets.learner.policy_params(state), enc_params, env)
+
+
 def check_run_args(steps=None, alpha=None, radius=None) -> None:
     """A rollout length >= 1, an acting temperature finite and >= 0, an arrival radius
     finite and > 0; else a one-line ``InputError``."""

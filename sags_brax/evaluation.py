@@ -117,13 +117,9 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
 
 def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
     """The eval of the agent as initialised for its config's seed (same kernels)."""
-    from sags_brax.agent import Agent
-    from sags_brax.train import init_networks
+    from sags_brax.agent import untrained
 
-    state, enc_params, _ = init_networks(agent.nets, agent.env.spec,
-                                         jax.random.PRNGKey(agent.config.seed))
-    fresh = Agent(agent.config, agent.nets.learner.policy_params(state), enc_params,
-                  agent.env)
+    fresh = untrained(agent.config, agent.env)
     res = evaluate(fresh, seed, protocol, chance=False)
     for k in ("seed", "env", "features", "protocol"):
         res.pop(k)

@@ -3,7 +3,6 @@ a hand-built agent whose answers are known."""
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -263,13 +262,9 @@ def test_gradient_angles_of_a_curved_field():
 def test_untrained_agent_wrappers_run():
     from conftest import tiny_config
 
-    from sags_brax.train import init_networks, make_env, make_networks
+    from sags_brax.agent import untrained
 
-    cfg = tiny_config(skills=3)
-    env = make_env(cfg)
-    nets = make_networks(cfg, env)
-    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
-    agent = Agent(cfg, nets.learner.policy_params(state), enc, env)
+    agent = untrained(tiny_config(skills=3))
     res = cp.agent_composition(agent, points=5, steps=10)
     assert res["scored"] + res["ambiguous"] == 3 * 4 and len(res["cases"]) == 12
     assert res["scored"] == sum(not c["ambiguous"] for c in res["cases"])

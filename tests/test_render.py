@@ -223,17 +223,10 @@ def test_cli_missing_gl_prints_one_line(monkeypatch, capsys, tmp_path):
 
 def untrained_agent(env: str = "amoeba", **changes):
     """An agent with freshly initialised networks (no training)."""
-    import jax
-
     import sags_brax
-    from sags_brax.agent import Agent
-    from sags_brax.train import init_networks, make_env, make_networks
+    from sags_brax.agent import untrained
 
-    cfg = sags_brax.Config.for_env(env, skills=2, **changes)
-    env = make_env(cfg)
-    nets = make_networks(cfg, env)
-    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
-    return Agent(cfg, nets.learner.policy_params(state), enc, env)
+    return untrained(sags_brax.Config.for_env(env, skills=2, **changes))
 
 
 @pytest.fixture(scope="module")

@@ -3,27 +3,22 @@
 import json
 import os
 
-import jax
 import matplotlib.image
 import numpy as np
 import pytest
 from conftest import tiny_config
 
 from sags_brax import viz
-from sags_brax.agent import Agent
 from sags_brax.cli import main
 from sags_brax.config import Config
-from sags_brax.train import init_networks, make_env, make_networks
 
 DPI = 40
 
 
 def untrained(skills=None, cfg=None):
-    cfg = tiny_config(skills=skills) if cfg is None else cfg
-    env = make_env(cfg)
-    nets = make_networks(cfg, env)
-    state, enc, _ = init_networks(nets, env.spec, jax.random.PRNGKey(0))
-    return Agent(cfg, nets.learner.policy_params(state), enc, env)
+    from sags_brax.agent import untrained as fresh
+
+    return fresh(tiny_config(skills=skills) if cfg is None else cfg)
 
 
 @pytest.fixture(scope="module")

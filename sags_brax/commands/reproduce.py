@@ -283,15 +283,9 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
 
 def untrained_agent(cfg):
     """The agent of ``cfg`` as initialised for its seed (what training starts from)."""
-    import jax
+    from sags_brax.agent import untrained
 
-    from sags_brax.agent import Agent
-    from sags_brax.train import init_networks, make_env, make_networks
-
-    env = make_env(cfg)
-    nets = make_networks(cfg, env)
-    state, enc_params, _ = init_networks(nets, env.spec, jax.random.PRNGKey(cfg.seed))
-    return Agent(cfg, nets.learner.policy_params(state), enc_params, env)
+    return untrained(cfg)
 
 
 def measure_untrained(cfg, seed: int) -> dict:
