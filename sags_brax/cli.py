@@ -56,8 +56,6 @@ def parse_point(text: str, what: str = "goal"):
                          "per position axis (e.g. 0.5,-0.3)") from None
 
 
-parse_xy = parse_point  # the arena bodies' name for it
-
 
 def parse_waypoints(text: str):
     items = text.replace(";", " ").split()
