@@ -54,10 +54,12 @@ def render_rates(steps: int = 200) -> list[tuple[str, bool, float, float]]:
     out = []
     for camera in ("top", "angled"):
         for trail in (False, True):
-            stats = render._Stats()
-            clips = render._clips([poses], [0.5, -0.5], None, 0.05)
-            frames = render._frames(clips, "planar", 320, 240, camera, "tile", None, trail, 0,
-                                    stats)
+            stats = render.Stats()
+            spec, _ = render.resolve("planar")
+            clips = render.make_clips([poses], [0.5, -0.5], None, 0.05, spec,
+                                      render.film_model(spec).nq)
+            frames = render.frame_stream(clips, "planar", 320, 240, camera, "tile", None,
+                                         trail, 0, stats)
             next(frames)  # the GL context and first frame
             stats.seconds, stats.images = 0.0, 0
             c0 = time.process_time()

@@ -34,28 +34,14 @@ from sags_brax.render.gl import GL_BACKENDS, GL_PACKAGES, gl_backend
 from sags_brax.render.common import LAYOUTS, RenderError, check_size, default_fps, resolve
 from sags_brax.render.scene import View, world_to_pixel
 from sags_brax.render.clips import Clip, check_points, check_skill, make_clips
-from sags_brax.render.frames import Stats, frame_stream, render_frames
+from sags_brax.render.frames import Stats, film_model, frame_stream, render_frames
 from sags_brax.render.video import CODECS, film_clips, render_poses, write_video
 from sags_brax.render.agent import check_request, plan_clips, render_agent
 
-# The names benchmarks/bench_planar.py films through.
-_Stats = Stats
-
-
-def _clips(rollouts, goals, waypoints, radius, env="planar") -> list[Clip]:
-    from sags_brax.render.frames import film_model
-
-    spec, _ = resolve(env)
-    return make_clips(rollouts, goals, waypoints, radius, spec, film_model(spec).nq)
-
-
-def _frames(clips, env, width, height, camera, layout, cols, trail, hold, stats):
-    return frame_stream(clips, env, width, height, camera, layout, cols, trail, hold, stats)
-
-
 __all__: Sequence[str] = (
     "CODECS", "GL_BACKENDS", "GL_PACKAGES", "LAYOUTS", "Clip", "RenderError", "View",
-    "check_points", "check_request", "check_size", "check_skill", "default_fps", "film_clips",
+    "Stats", "check_points", "check_request", "check_size", "check_skill", "default_fps",
+    "film_clips", "film_model", "frame_stream", "make_clips",
     "gl_backend", "plan_clips", "render_agent", "render_frames", "render_poses", "resolve",
     "world_to_pixel", "write_video",
 )
