@@ -6,10 +6,18 @@ Quick start::
     agent = sags_brax.train(sags_brax.Config(skills=8), out="runs/a8")
     records, arrived = agent.reach([0.5, -0.3])    # records["pos"]: the path
     ant = sags_brax.train(sags_brax.Config.for_env("ant"), out="runs/ant")
+    names, agents = sags_brax.sweep(sags_brax.Config(), "runs/s", seeds=8)  # one program
 """
 
 import contextlib as _contextlib
 import io as _io
+import os as _os
+import sys as _sys
+
+if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "sags-brax":
+    # the command line's stderr is for progress and errors: XLA's C++ log would add three
+    # lines per program loaded from the compilation cache (sags_brax.compile_cache)
+    _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 # mujoco.mjx prints "Failed to import warp" to stdout when its optional GPU backend is not
 # installed; that would corrupt the JSON our CLI prints. Import it once, quietly.
@@ -22,6 +30,7 @@ from sags_brax.config import Config  # noqa: E402
 from sags_brax.envs import make  # noqa: E402
 from sags_brax.evaluation import evaluate  # noqa: E402
 from sags_brax.runner import train  # noqa: E402
+from sags_brax.sweep import sweep  # noqa: E402
 
-__all__ = ["Agent", "Config", "envs", "evaluate", "load", "make", "train"]
+__all__ = ["Agent", "Config", "envs", "evaluate", "load", "make", "sweep", "train"]
 __version__ = "0.1.0"

@@ -19,7 +19,8 @@ from sags_brax.errors import InputError
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
 CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
-                ("skills", "--skills"), ("seed", "--seed"))
+                ("skills", "--skills"), ("seed", "--seed"), ("seeds", "--seeds"),
+                ("grid", "--grid"))
 
 
 class UsageError(InputError):
@@ -100,6 +101,9 @@ def _config_epilog() -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sags-brax", description="SAGS skill discovery on "
                                 "Brax/MJX: train, evaluate, plan, render.")
+    p.add_argument("--no-compile-cache", action="store_true", help="do not use JAX's "
+                   "persistent compilation cache (default: on, in ~/.cache/sags_brax/jax "
+                   "or $SAGS_BRAX_CACHE; SAGS_BRAX_COMPILE_CACHE=0 also turns it off)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     t = sub.add_parser("train", help="train SAGS skills", epilog=_config_epilog(),
@@ -117,6 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--force", action="store_true", help="overwrite an existing run directory")
     t.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--devices", type=int, help="split the work over this many devices "
+                   "(data parallel; a sweep's members). On CPU start with XLA_FLAGS="
+                   "--xla_force_host_platform_device_count=N; default: 1, or every "
+                   "process's devices with --coordinator")
+    t.add_argument("--coordinator", metavar="HOST:PORT", help="join a multi-process job "
+                   "(jax.distributed): the address of process 0")
+    t.add_argument("--num-processes", type=int, default=1, help="processes in the job")
+    t.add_argument("--process-id", type=int, default=0, help="this process's index; 0 "
+                   "writes the run directory")
+    t.add_argument("--coordinator-timeout", type=int, default=60, metavar="S",
+                   help="seconds to wait for every process to join (default 60)")
+    t.add_argument("--seeds", type=int, help="train this many seeds (from --seed) together "
+                   "in one compiled program; OUT gets one run directory each and a summary")
+    t.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="sweep a field over values, with every seed, in the same program "
+                   "(repeatable; fields: lr, encoder_lr, alpha, lambda_l, reward_scale)")
 
     e = sub.add_parser("eval", help="evaluate a run: log_q, coverage, goal reaching")
     e.add_argument("--run", required=True)
@@ -157,8 +177,21 @@ def _optional_command(name: str):
 
 
 def cmd_train(args) -> int:
+    if (args.seeds is not None or args.grid) and not args.coordinator:
+        _split_cores()  # a sweep uses every core by default
     from sags_brax.config import Config, load_json, parse_override
     from sags_brax.runner import train
+
+    if args.devices is not None:
+        check_count("--devices", args.devices)
+    if args.coordinator:
+        from sags_brax import parallel
+
+        check_count("--coordinator-timeout", args.coordinator_timeout)
+        parallel.initialize(args.coordinator, args.num_processes, args.process_id,
+                            timeout=args.coordinator_timeout)
+    elif args.num_processes != 1 or args.process_id != 0:
+        raise UsageError("--num-processes and --process-id need --coordinator HOST:PORT")
 
     if args.resume:
         if args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
@@ -169,7 +202,8 @@ def cmd_train(args) -> int:
                                  f"the config saved in {args.resume} (only --iterations may "
                                  "change, to extend it)")
         agent = train(None, args.resume, resume=True, progress=not args.quiet,
-                      evaluate_at_end=not args.no_eval, iterations=args.iterations)
+                      evaluate_at_end=not args.no_eval, iterations=args.iterations,
+                      devices=args.devices)
         _print_eval(agent.eval)
         return 0
     fields = load_json(args.config) if args.config else {}
@@ -182,11 +216,57 @@ def cmd_train(args) -> int:
         if getattr(args, k) is not None:
             fields[k] = getattr(args, k)
     config = Config.for_env(fields.pop("env", "amoeba"), **fields)
+    if args.seeds is not None or args.grid:
+        return _train_sweep(args, config)
     out = args.out or os.path.join("runs", f"{config.env}-n{config.skills}-s{config.seed}")
     agent = train(config, out, force=args.force, progress=not args.quiet,
-                  evaluate_at_end=not args.no_eval)
+                  evaluate_at_end=not args.no_eval, devices=args.devices)
+    if args.process_id:
+        return 0  # process 0 writes and reports
     print(f"run written to {out}", file=sys.stderr)
     _print_eval(agent.eval)
+    return 0
+
+
+def _split_cores() -> None:
+    """Before JAX starts: one XLA host device per core (DESIGN.md: a CPU device runs on
+    about one core), unless ``XLA_FLAGS`` already sets a count. A no-op off CPU."""
+    from jax._src import xla_bridge  # no public way to ask whether JAX has started
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if xla_bridge.backends_are_initialized():
+        return  # too late (main() called in a process that already used JAX)
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count="
+                                   f"{os.cpu_count() or 1}").strip()
+
+
+def _train_sweep(args, config) -> int:
+    from sags_brax.sweep import SUMMARY_KEYS, members, parse_grid, sweep
+
+    grid = parse_grid(args.grid)
+    seeds = 1 if args.seeds is None else args.seeds
+    mem = members(config, seeds, grid)  # every check before anything is written
+    devices = args.devices
+    if devices is None and not args.coordinator:
+        import jax
+
+        # the members split over as many devices (cores) as divide their number
+        devices = max(d for d in range(1, jax.device_count() + 1) if len(mem) % d == 0)
+    out = args.out or os.path.join("runs", f"{config.env}-n{config.skills}-sweep")
+    names, agents = sweep(config, out, seeds=seeds, grid=grid, force=args.force,
+                          progress=not args.quiet, evaluate_at_end=not args.no_eval,
+                          devices=devices)
+    if args.process_id:
+        return 0
+    print(f"{len(names)} runs written under {out} (summary: {out}/summary.md)",
+          file=sys.stderr)
+    for name, agent in zip(names, agents, strict=True):
+        ev = agent.eval or {}
+        row = {"member": name, **{k: ev.get(k) for k in SUMMARY_KEYS}}
+        if agent.error:
+            row["error"] = agent.error
+        print(json.dumps(row))
     return 0
 
 
@@ -261,8 +341,15 @@ def _join_value_flags(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = _join_value_flags(list(sys.argv[1:] if argv is None else argv))
+    no_cache = "--no-compile-cache" in argv  # accepted before or after the command
+    argv = [a for a in argv if a != "--no-compile-cache"]
     args = build_parser().parse_args(argv)
     from sags_brax.runner import DivergenceError
+
+    if not no_cache:
+        from sags_brax import compile_cache
+
+        compile_cache.enable()
 
     handlers = {"train": cmd_train, "eval": cmd_eval, "plan": cmd_plan}
     try:

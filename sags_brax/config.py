@@ -16,6 +16,22 @@ from sags_brax.errors import InputError
 
 CONFIG_VERSION = 1
 
+# The fields a sweep may vary inside one compiled program (``sags_brax.sweep``): numbers
+# that enter the trainer only as values, never as shapes or branches.
+SWEEPABLE = ("lr", "encoder_lr", "alpha", "lambda_l", "reward_scale")
+
+# Iterations measured to be enough (docs/scale.md, "The Amoeba bar": 8 training seeds
+# evaluated every 5 iterations on other goals; 50 put 8 of 8 at the bar, 30 put 7 of 8).
+# Everything else keeps the 250 the project's numbers were measured with: at 2 skills, 60
+# iterations put only 6 of 8 seeds at the bar.
+MEASURED_ITERATIONS = {("amoeba", 8): 50}
+DEFAULT_ITERATIONS = 250
+
+
+def default_iterations(env: str, skills: int) -> int:
+    """The iterations an unset ``Config.iterations`` resolves to."""
+    return MEASURED_ITERATIONS.get((env, skills), DEFAULT_ITERATIONS)
+
 
 class ConfigError(InputError):
     """A config field has a bad value; the message names the field and what is allowed."""
@@ -43,8 +59,10 @@ class Config:
     random_start: bool = _f(True, "start training episodes at random states (uniform position "
                              "and heading) instead of the origin")
     # --- collection ---
-    iterations: int = _f(250, "training iterations (collect -> policy -> encoder)", lo=1,
-                         hi=10**7)
+    iterations: int | None = _f(None, "training iterations (collect -> policy -> encoder); "
+                                "unset: the schedule measured for the env and skill count "
+                                "(50 for Amoeba at 8 skills, else 250; "
+                                "config.default_iterations)", lo=1, hi=10**7, kind=int)
     num_envs: int = _f(32, "parallel episodes per iteration", lo=1, hi=65536)
     episode_length: int = _f(200, "steps per episode", lo=1, hi=100000)
     # --- skills and reward (eq. 15) ---
@@ -102,6 +120,8 @@ class Config:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             _check_field(f, getattr(self, f.name))
+        if self.iterations is None:  # resolved once: to_dict() and run dirs hold the number
+            object.__setattr__(self, "iterations", default_iterations(self.env, self.skills))
         from sags_brax import envs
 
         if self.env not in envs.ENV_NAMES:
@@ -153,6 +173,12 @@ class Config:
             return float(self.lambda_l)
         return math.sqrt(8.0 / self.skills)
 
+    def hyper(self) -> dict[str, float]:
+        """The ``SWEEPABLE`` values in use (``lambda_l`` resolved), as Python floats: what
+        ``train.make_train``'s ``step(state, hp)`` reads when ``hp`` is traced."""
+        return {k: self.lambda_l_value if k == "lambda_l" else float(getattr(self, k))
+                for k in SWEEPABLE}
+
     @property
     def encoder_updates(self) -> int:
         return self.encoder_epochs * (self.num_envs * self.episode_length
@@ -168,7 +194,9 @@ class Config:
             base = train_defaults(env)
         except ValueError as e:
             raise ConfigError(f"env: {e}") from None
-        return from_dict({**Config().to_dict(), **base, "env": env, **changes})
+        plain = Config().to_dict()
+        plain.pop("iterations")  # unset: resolved for this env and skill count
+        return from_dict({**plain, **base, "env": env, **changes})
 
     # --- (de)serialisation ---
     def to_dict(self) -> dict[str, Any]:

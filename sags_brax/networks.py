@@ -1,5 +1,5 @@
-"""The MLP of every network here (Q-networks, actor, critics, the encoder L) and the
-policy input ``[obs, w]``."""
+"""The MLP of every network here (Q-networks, actor, critics, the encoder L), the
+policy input ``[obs, w]``, and the optimiser step at a traced learning rate (sweeps)."""
 
 from __future__ import annotations
 
@@ -26,3 +26,13 @@ class MLP(nn.Module):
 def q_input(obs: jax.Array, w: jax.Array) -> jax.Array:
     """The policy sees the skill ``w = A * C`` concatenated to the observation (Sec. III-E)."""
     return jnp.concatenate([obs, w], axis=-1)
+
+
+def scaled_update(tx, tx_unit, hp, name, grads, opt, params):
+    """``tx.update`` when ``hp`` is None; else ``tx_unit`` (the same optimiser at rate 1)
+    scaled by the traced rate ``hp[name]``: the same result, since the rate is the last,
+    linear step of Adam and AdamW in optax."""
+    if hp is None:
+        return tx.update(grads, opt, params)
+    upd, opt = tx_unit.update(grads, opt, params)
+    return jax.tree.map(lambda u: u * hp[name], upd), opt

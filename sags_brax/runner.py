@@ -17,8 +17,10 @@ import sys
 import time
 
 import jax
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
-from sags_brax import checkpoint
+from sags_brax import checkpoint, parallel
 from sags_brax.agents import make_learner
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
@@ -53,18 +55,27 @@ def _check_divergence(metrics: dict, iteration: int) -> None:
             f"{metrics['latent_step_max']:.3g} exceeds {MAX_LATENT_STEP:g}")
 
 
-def prepare_run_dir(out: str, config: Config, force: bool) -> None:
+def clear_dir(out: str, force: bool, marker: str = "config.json", kind: str = "run",
+              resumable: bool = True) -> None:
+    """Make way for a new output directory ``out``: refuse one that exists and holds
+    anything, unless ``force`` and it holds ``marker`` (it is one of ours, a ``kind``
+    directory), which is then removed."""
     if os.path.exists(out):
         if not os.path.isdir(out):
             raise RunDirError(f"output {out!r} exists and is not a directory")
         if os.listdir(out):
             if not force:
-                raise RunDirError(f"output directory {out!r} already exists; use --resume to "
-                                  "continue it or --force to start over")
-            if not os.path.isfile(os.path.join(out, "config.json")):
+                how = "use --resume to continue it or --force" if resumable else "use --force"
+                raise RunDirError(f"output directory {out!r} already exists; {how} to "
+                                  "start over")
+            if not os.path.isfile(os.path.join(out, marker)):
                 raise RunDirError(f"--force refuses to clear {out!r}: it is not a sags_brax "
-                                  "run directory (no config.json)")
+                                  f"{kind} directory (no {marker})")
             shutil.rmtree(out)
+
+
+def prepare_run_dir(out: str, config: Config, force: bool) -> None:
+    clear_dir(out, force)
     try:
         os.makedirs(out, exist_ok=True)
         checkpoint.atomic_write(os.path.join(out, "config.json"),
@@ -104,9 +115,10 @@ def _truncate_log(path: str, iteration: int) -> None:
 
 def train(config: Config, out: str | None = None, *, resume: bool = False, force: bool = False,
           progress: bool = True, evaluate_at_end: bool = True, eval_seed: int | None = None,
-          iterations: int | None = None):
+          iterations: int | None = None, devices: int | None = None):
     """Train SAGS with ``config``; returns the trained ``Agent`` (``agent.metrics`` holds
-    the per-iteration log and ``agent.eval`` the final eval, if run).
+    the per-iteration log and ``agent.eval`` the final eval, if run). ``devices`` > 1
+    trains data-parallel over that many devices (``sags_brax.parallel``).
 
     With ``out``, writes a run directory (see the module doc); ``resume=True`` continues
     the run in ``out`` from its last checkpoint with the config saved there. With
@@ -115,9 +127,6 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
     done, and the new count is written to ``out/config.json``. Without ``resume``, it
     overrides ``config.iterations``.
     """
-    from sags_brax.agent import Agent
-    from sags_brax.evaluation import evaluate
-
     if resume:
         if out is None:
             raise RunDirError("resume needs a run directory")
@@ -139,97 +148,204 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
             print(f"resuming {out}: iterations {before} -> {iterations}", file=sys.stderr)
     elif iterations is not None:
         config = config.replace(iterations=iterations)
-    if not resume and out is not None:
+    parallel.check_devices(devices, config)  # before anything is written
+    if not resume and out is not None and parallel.is_main_process():
         prepare_run_dir(out, config, force)
+    return train_members([config], [out], resume=resume, progress=progress,
+                         evaluate_at_end=evaluate_at_end, eval_seed=eval_seed,
+                         devices=devices)[0]
 
+
+class _Member:
+    """One run's bookkeeping in the loop: its config, directory, log and writer."""
+
+    def __init__(self, config: Config, out: str | None, name: str | None, write: bool):
+        self.config, self.out, self.name = config, out, name
+        self.write = bool(out) and write  # only process 0 writes the directory
+        self.metrics_path = os.path.join(out, "metrics.jsonl") if out else None
+        self.log: list[dict] = []
+        self.wall_before = 0.0
+        self.error: str | None = None
+        self.writer = None
+        if self.write:
+            try:
+                from tensorboardX import SummaryWriter
+
+                self.writer = SummaryWriter(os.path.join(out, "tb"))
+            except Exception:  # logging to TensorBoard is optional
+                self.writer = None
+
+    def record(self, it: int, m: dict, wall: float, steps_per_iter: int) -> None:
+        rec = {"iteration": it, "env_steps": it * steps_per_iter,
+               "wall_time": round(self.wall_before + wall, 3), **m}
+        self.log.append(rec)
+        if self.write:
+            with open(self.metrics_path, "a") as fh:
+                fh.write(json.dumps(rec) + "\n")
+        if self.writer is not None:
+            for k, v in m.items():
+                self.writer.add_scalar(k, v, rec["env_steps"])
+
+
+def train_members(configs: list[Config], outs: list[str | None], *, names=None,
+                  resume: bool = False, progress: bool = True, evaluate_at_end: bool = True,
+                  eval_seed: int | None = None, devices: int | None = None):
+    """Train runs that differ only in seed and ``config.SWEEPABLE`` values in one compiled
+    program (``jax.vmap`` over the whole ``TrainState``), or one run unbatched when
+    ``configs`` has one entry and ``names`` is None. Each member's directory (prepared by
+    the caller) is a normal run directory. A member that diverges stops being logged and
+    checkpointed; the others go on (``agent.error`` says why). Returns one ``Agent`` each.
+
+    ``devices`` > 1 splits the work over that many devices (``sags_brax.parallel``): a
+    sweep's members, or one run's episodes, buffer and minibatches. After
+    ``parallel.initialize`` it defaults to every process's devices, and only process 0
+    writes, evaluates and shows progress.
+    """
+    from sags_brax.agent import Agent
+    from sags_brax.config import SWEEPABLE
+    from sags_brax.evaluation import evaluate
+
+    config = configs[0]
+    batched = names is not None
+    main = parallel.is_main_process()
+    members = [_Member(c, o, n, main) for c, o, n in
+               zip(configs, outs, names or [None] * len(configs), strict=True)]
+    mesh = parallel.check_devices(devices, config, len(configs) if batched else None)
     env = make_env(config)
     learner = make_learner(config, env)
-    init, step = make_train(config, env)
-    jit_step = jax.jit(step, donate_argnums=0)
-    state = jax.jit(init)(jax.random.PRNGKey(config.seed))
-    start_iter, wall_before, log = 0, 0.0, []
-    metrics_path = os.path.join(out, "metrics.jsonl") if out else None
+    init, step = make_train(config, env, mesh=None if batched else mesh)
+    if batched:
+        import numpy as np
+
+        # constants of the compiled program (the same on every process)
+        hps = {k: np.asarray([c.hyper()[k] for c in configs], np.float32) for k in SWEEPABLE}
+        keys = np.stack([np.asarray(jax.random.PRNGKey(c.seed)) for c in configs])
+
+        def init_fn():
+            return jax.vmap(init)(keys, hps)
+
+        def step_fn(s):
+            return jax.vmap(step)(s, hps)
+    else:
+        def init_fn():
+            return init(jax.random.PRNGKey(config.seed))
+        step_fn = step
+    if mesh is None:
+        state = jax.jit(init_fn)()
+        run_step = jax.jit(step_fn, donate_argnums=0)
+        shardings = None
+    else:
+        shardings = parallel.state_shardings(jax.eval_shape(init_fn), mesh, members=batched)
+        state = jax.jit(init_fn, out_shardings=shardings)()
+        m_sh = NamedSharding(mesh, P(parallel.AXIS) if batched else P())
+        metric_sh = jax.tree.map(lambda _: m_sh, jax.eval_shape(step_fn, state)[1])
+        run_step = jax.jit(step_fn, donate_argnums=0, out_shardings=(shardings, metric_sh))
+
+    def member_state(s, k):
+        return jax.tree.map(lambda x: x[k], s) if batched else s
+
+    start_iter = 0
     if resume:
-        ckpt = checkpoint.latest_checkpoint(out)
+        mem = members[0]
+        ckpt = checkpoint.latest_checkpoint(mem.out)
         if ckpt is not None:
-            state = checkpoint.restore(ckpt, state)
-            start_iter = int(state.iteration)
-        _truncate_log(metrics_path, start_iter)
-        if os.path.exists(metrics_path):
-            with open(metrics_path) as fh:
-                log = [json.loads(line) for line in fh]
-            wall_before = log[-1]["wall_time"] if log else 0.0
+            state = checkpoint.restore(ckpt, parallel.to_host(state))
+            if shardings is not None:
+                state = parallel.place(state, shardings)
+            start_iter = int(parallel.to_host(state.iteration))
+        if main:
+            _truncate_log(mem.metrics_path, start_iter)
+        if os.path.exists(mem.metrics_path):
+            with open(mem.metrics_path) as fh:
+                mem.log = [json.loads(line) for line in fh]
+            mem.wall_before = mem.log[-1]["wall_time"] if mem.log else 0.0
 
-    writer = None
-    if out:
-        try:
-            from tensorboardX import SummaryWriter
-
-            writer = SummaryWriter(os.path.join(out, "tb"))
-        except Exception:  # logging to TensorBoard is optional
-            writer = None
     steps_per_iter = config.num_envs * config.episode_length
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.iterations, initial=start_iter, unit="it", file=sys.stderr,
-                   dynamic_ncols=True, desc=f"sags {config.env} n={config.skills}")
+        desc = f"sags {config.env} n={config.skills}" + (f" x{len(members)}" if batched else "")
+        bar = None if not main else tqdm(total=config.iterations, initial=start_iter,
+                                         unit="it", file=sys.stderr, dynamic_ncols=True,
+                                         desc=desc)
     t0 = time.time()
     t_last = t0
     try:
         for it in range(start_iter + 1, config.iterations + 1):
-            state, m = jit_step(state)
-            m = {k: float(v) for k, v in jax.device_get(m).items()}
-            _check_divergence(m, it)
+            state, m = run_step(state)
+            m = parallel.to_host(m)
             now = time.time()
-            rec = {"iteration": it, "env_steps": it * steps_per_iter,
-                   "wall_time": round(wall_before + now - t0, 3), **m}
-            log.append(rec)
-            if metrics_path:
-                with open(metrics_path, "a") as fh:
-                    fh.write(json.dumps(rec) + "\n")
-            if writer is not None:
-                for k, v in m.items():
-                    writer.add_scalar(k, v, rec["env_steps"])
-            if out and (it % config.checkpoint_every == 0 or it == config.iterations):
-                checkpoint.save(out, it, state, config.keep_checkpoints)
+            due = it % config.checkpoint_every == 0 or it == config.iterations
+            host = parallel.to_host(state) if due and mesh is not None else state
+            shown = []
+            for k, mem in enumerate(members):
+                if mem.error:
+                    continue
+                mk = {n: float(v[k] if batched else v) for n, v in m.items()}
+                try:
+                    _check_divergence(mk, it)
+                except DivergenceError as e:
+                    if not batched:
+                        raise
+                    mem.error = str(e)
+                    print(f"{mem.name}: {e}; the other members go on", file=sys.stderr)
+                    continue
+                mem.record(it, mk, now - t0, steps_per_iter)
+                shown.append(mk)
+                if mem.write and due:
+                    checkpoint.save(mem.out, it, member_state(host, k), config.keep_checkpoints)
+            if not shown:
+                raise DivergenceError(f"training diverged at iteration {it} in every member")
             if bar is not None:
-                sps = steps_per_iter / max(now - t_last, 1e-9)
-                bar.set_postfix(sps=f"{sps:,.0f}", log_q=f"{m['log_q']:.3f}",
-                                r=f"{m['reward']:.2f}", H=f"{m['entropy']:.2f}", refresh=False)
+                sps = steps_per_iter * len(members) / max(now - t_last, 1e-9)
+                mean = {n: sum(x[n] for x in shown) / len(shown)
+                        for n in ("log_q", "reward", "entropy")}
+                bar.set_postfix(sps=f"{sps:,.0f}", log_q=f"{mean['log_q']:.3f}",
+                                r=f"{mean['reward']:.2f}", H=f"{mean['entropy']:.2f}",
+                                refresh=False)
                 bar.update(1)
             t_last = now
     finally:
         if bar is not None:
             bar.close()
-        if writer is not None:
-            writer.close()
+        for mem in members:
+            if mem.writer is not None:
+                mem.writer.close()
 
-    agent = Agent(config, learner.policy_params(state.agent), state.enc_params, env)
-    agent.metrics = log
-    agent.eval = None
-    train_wall = log[-1]["wall_time"] if log else 0.0
-    if evaluate_at_end:
-        ev = evaluate(agent, seed=config.seed + 1000 if eval_seed is None else eval_seed)
-        ev.update(env_steps=config.iterations * steps_per_iter, train_wall_time=train_wall,
-                  iterations=config.iterations)
-        agent.eval = ev
-        if out:
-            checkpoint.atomic_write(os.path.join(out, "eval.json"),
-                                    json.dumps(ev, indent=2).encode())
-    if progress:
-        summary = f"done: {config.iterations} iterations, {config.iterations * steps_per_iter:,} "\
-                  f"env steps in {train_wall:.1f} s"
-        bad = int(state.bad_episodes)
-        if bad:
-            summary += f"; {bad} episodes dropped for a physics blow-up"
-        if agent.eval:
-            e = agent.eval
-            summary += "; " + " ".join(
-                f"{k} {e[k]:.{d}f}" for k, d in (("goal_hit", 2), ("goal_end", 2),
-                                                  ("goal_steps", 1), ("coverage", 2),
-                                                  ("log_q", 3)) if e.get(k) is not None)
-        print(summary, file=sys.stderr)
-    return agent
+    agents = []
+    state = parallel.to_host(state) if mesh is not None else state
+    for k, mem in enumerate(members):
+        cfg = mem.config
+        ms = member_state(state, k)
+        agent = Agent(cfg, learner.policy_params(ms.agent), ms.enc_params, env)
+        agent.metrics, agent.eval, agent.error = mem.log, None, mem.error
+        train_wall = mem.log[-1]["wall_time"] if mem.log else 0.0
+        if evaluate_at_end and not mem.error and main:
+            ev = evaluate(agent, seed=cfg.seed + 1000 if eval_seed is None else eval_seed)
+            ev.update(env_steps=cfg.iterations * steps_per_iter, train_wall_time=train_wall,
+                      iterations=cfg.iterations)
+            agent.eval = ev
+            if mem.write:
+                checkpoint.atomic_write(os.path.join(mem.out, "eval.json"),
+                                        json.dumps(ev, indent=2).encode())
+        if progress and not batched and main:
+            _print_summary(agent, cfg, steps_per_iter, train_wall, int(ms.bad_episodes))
+        agents.append(agent)
+    return agents
+
+
+def _print_summary(agent, config: Config, steps_per_iter: int, train_wall: float,
+                   bad: int) -> None:
+    summary = f"done: {config.iterations} iterations, {config.iterations * steps_per_iter:,} "\
+              f"env steps in {train_wall:.1f} s"
+    if bad:
+        summary += f"; {bad} episodes dropped for a physics blow-up"
+    if agent.eval:
+        e = agent.eval
+        summary += "; " + " ".join(
+            f"{k} {e[k]:.{d}f}" for k, d in (("goal_hit", 2), ("goal_end", 2),
+                                              ("goal_steps", 1), ("coverage", 2),
+                                              ("log_q", 3)) if e.get(k) is not None)
+    print(summary, file=sys.stderr)
 

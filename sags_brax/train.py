@@ -23,7 +23,8 @@ from sags_brax.agents import make_learner
 from sags_brax.buffer import EpisodeBuffer
 from sags_brax.config import Config
 from sags_brax.encoder import encode, encoder_loss, make_encoder
-from sags_brax.networks import MLP
+from sags_brax.networks import MLP, scaled_update
+from sags_brax.parallel import split
 from sags_brax.skills import log_q, sags_reward, sample_skills
 
 
@@ -58,12 +59,12 @@ def make_networks(config: Config, env) -> Networks:
                     encoder=make_encoder(config.skills, config.hidden_layers, config.hidden_size))
 
 
-def init_networks(nets: Networks, spec, key: jax.Array):
+def init_networks(nets: Networks, spec, key: jax.Array, hp=None):
     """``(learner state, encoder params, rest of the key)``: the networks as initialised
     from ``key`` (``TrainState`` init; the eval's untrained row)."""
     kq, ke, key = jax.random.split(key, 3)
     enc_params = nets.encoder.init(ke, jnp.zeros((1, spec.feature_size)))
-    return nets.learner.init(kq), enc_params, key
+    return nets.learner.init(kq, hp), enc_params, key
 
 
 def drop_bad(bad: jax.Array, *episodes):
@@ -75,10 +76,17 @@ def drop_bad(bad: jax.Array, *episodes):
                  for x in episodes)
 
 
-def make_train(config: Config, env=None, relabel_pass: str | None = None):
-    """Build ``init(key) -> TrainState`` and ``step(state) -> (state, metrics)``.
-    ``relabel_pass`` (``buffer`` or ``batch``) forces how relabelling is done (tests);
-    by default the cheaper one."""
+def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=None):
+    """Build ``init(key, hp=None) -> TrainState`` and ``step(state, hp=None) -> (state,
+    metrics)``. ``relabel_pass`` (``buffer`` or ``batch``) forces how relabelling is done
+    (tests); by default the cheaper one.
+
+    ``hp`` is ``None`` (the config's values, compiled in as constants) or a dict like
+    ``config.hyper()`` whose values may be traced: ``jax.vmap(step)(states, hps)`` trains
+    many seeds and hyperparameters in one program (``sags_brax.sweep``).
+
+    ``mesh`` (``sags_brax.parallel``): the episodes of an iteration and every minibatch
+    are split over its devices; the program and its result are otherwise the same."""
     cfg = config
     env = env if env is not None else make_env(cfg)
     spec = env.spec
@@ -86,7 +94,10 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None):
     learner = nets.learner
     n, E, T = cfg.skills, cfg.num_envs, cfg.episode_length
     enc_tx = optax.adamw(cfg.encoder_lr, weight_decay=cfg.weight_decay)
+    enc_unit = optax.adamw(1.0, weight_decay=cfg.weight_decay)  # traced rate (sweeps)
     latent_scale = cfg.latent_scale
+    by_row = split(mesh)      # [E or B, ...] split over the mesh's devices (identity: none)
+    by_col = split(mesh, 1)   # [updates, B, ...]
 
     # Relabelling (config.relabel) gives every sampled transition the reward of the current
     # encoder. It is done by one encoder pass over the whole buffer ((T + 1) states per
@@ -101,16 +112,16 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None):
     def L(params, feat):
         return encode(nets.encoder, params, feat, latent_scale)
 
-    def rewards(enc_params, feat, a, c):
+    def rewards(enc_params, feat, a, c, scale):
         """Eq. 15 along episodes: features ``[..., T + 1, F]``, a/c ``[..., n]`` -> rewards
         ``[..., T]`` and the latents ``[..., T + 1, n]`` they came from."""
         lat = L(enc_params, feat)
         r = sags_reward(a[..., None, :], c[..., None, :], lat[..., :-1, :], lat[..., 1:, :],
-                        cfg.reward_scale, cfg.sigmoid_floor)
+                        scale, cfg.sigmoid_floor)
         return r, lat
 
-    def init(key: jax.Array) -> TrainState:
-        agent, enc_params, key = init_networks(nets, spec, key)
+    def init(key: jax.Array, hp=None) -> TrainState:
+        agent, enc_params, key = init_networks(nets, spec, key, hp)
         return TrainState(
             agent=agent, enc_params=enc_params, enc_opt=enc_tx.init(enc_params),
             buffer=EpisodeBuffer.create(cfg.buffer_episodes, T, env.observation_size,
@@ -119,15 +130,15 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None):
             key=key, iteration=jnp.zeros((), jnp.int32),
             bad_episodes=jnp.zeros((), jnp.int32))
 
-    def collect(policy, key):
+    def collect(policy, key, alpha):
         k_reset, k_skill, k_act = jax.random.split(key, 3)
         a, c = sample_skills(k_skill, E, n, cfg.attention)
         w = a * c
-        state0 = jax.vmap(env.reset)(jax.random.split(k_reset, E))
+        state0 = by_row(jax.vmap(env.reset)(jax.random.split(k_reset, E)))
 
         def body(state, k):
-            act, stored, ent = learner.act(policy, state.obs, w, k, cfg.alpha)
-            nxt = jax.vmap(env.step)(state, act)
+            act, stored, ent = learner.act(policy, state.obs, w, k, alpha, alpha=alpha)
+            nxt = by_row(jax.vmap(env.step)(state, act))
             return nxt, (state.obs, jax.vmap(spec.features)(state), stored, ent)
 
         last, (obs, feat, actions, entropy) = jax.lax.scan(body, state0,
@@ -135,45 +146,48 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None):
         obs = jnp.concatenate([obs, last.obs[None]], axis=0)  # [T + 1, E, obs]
         feat = jnp.concatenate([feat, jax.vmap(spec.features)(last)[None]], axis=0)
         bad = last.info["bad"] > 0 if "bad" in last.info else jnp.zeros((E,), bool)
-        return (jnp.swapaxes(obs, 0, 1), jnp.swapaxes(feat, 0, 1), a, c,
-                jnp.swapaxes(actions, 0, 1), entropy.mean(), bad)
+        return (*by_row((jnp.swapaxes(obs, 0, 1), jnp.swapaxes(feat, 0, 1), a, c,
+                         jnp.swapaxes(actions, 0, 1))), entropy.mean(), bad)
 
-    def enc_update(carry, batch):
+    def enc_update(carry, batch, hp):
         params, opt = carry
         f, f1, a, c = batch
+        lam = cfg.lambda_l_value if hp is None else hp["lambda_l"]
 
         def loss_fn(p):
-            return encoder_loss(L(p, f1), L(p, f), a, c, cfg.lambda_l_value, cfg.sigmoid_floor,
-                                cfg.l2_penalty)
+            return encoder_loss(L(p, f1), L(p, f), a, c, lam, cfg.sigmoid_floor, cfg.l2_penalty)
 
         loss, grads = jax.value_and_grad(loss_fn)(params)
-        upd, opt = enc_tx.update(grads, opt, params)
+        upd, opt = scaled_update(enc_tx, enc_unit, hp, "encoder_lr", grads, opt, params)
         return (optax.apply_updates(params, upd), opt), loss
 
-    def step(ts: TrainState):
+    def step(ts: TrainState, hp=None):
         key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
-        obs, feat, a, c, actions, entropy, bad = collect(learner.policy_params(ts.agent), k_col)
+        alpha = cfg.alpha if hp is None else hp["alpha"]
+        r_scale = cfg.reward_scale if hp is None else hp["reward_scale"]
+        obs, feat, a, c, actions, entropy, bad = collect(learner.policy_params(ts.agent), k_col,
+                                                         alpha)
         obs, feat, a, c, actions = drop_bad(bad, obs, feat, a, c, actions)
         agent = learner.observe(ts.agent, obs)
         # Rewards with the encoder as it was before it sees this batch (Sec. III-E).
         if relabel_buffer:  # one pass over the whole buffer, the new episodes included
             new = ts.buffer.slots(E)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, jnp.zeros((E, T)))
-            r_all, lat_all = rewards(ts.enc_params, buffer.feat, buffer.a, buffer.c)
+            r_all, lat_all = rewards(ts.enc_params, buffer.feat, buffer.a, buffer.c, r_scale)
             buffer = buffer.replace(reward=r_all)
             r, lat = r_all[new], lat_all[new]
         else:
-            r, lat = rewards(ts.enc_params, feat, a, c)
+            r, lat = rewards(ts.enc_params, feat, a, c, r_scale)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, r)
 
         def q_update(carry, xs):
             idx, k = xs
-            batch = buffer.gather(*idx)
+            batch = by_row(buffer.gather(*idx))
             if relabel_batch:  # the same rewards as a buffer pass, for the sampled ones only
                 batch = batch._replace(reward=sags_reward(
                     batch.a, batch.c, L(ts.enc_params, batch.feat),
-                    L(ts.enc_params, batch.next_feat), cfg.reward_scale, cfg.sigmoid_floor))
-            agent, m = learner.update(carry, batch, k)
+                    L(ts.enc_params, batch.next_feat), r_scale, cfg.sigmoid_floor))
+            agent, m = learner.update(carry, batch, k, hp)
             return agent, m
 
         idx = buffer.sample_indices(k_q, (cfg.q_updates, cfg.batch_size))
@@ -191,7 +205,8 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None):
             : per_epoch * cfg.encoder_batch_size])(jax.random.split(k_enc, cfg.encoder_epochs))
         eidx = perms.reshape(-1, cfg.encoder_batch_size)
         (enc_params, enc_opt), enc_loss = jax.lax.scan(
-            enc_update, (ts.enc_params, ts.enc_opt), (f[eidx], f1[eidx], aa[eidx], cc[eidx]))
+            lambda carry, b: enc_update(carry, b, hp), (ts.enc_params, ts.enc_opt),
+            by_col((f[eidx], f1[eidx], aa[eidx], cc[eidx])))
 
         dl = lat[:, 1:] - lat[:, :-1]
         zero = jnp.float32(0)

@@ -6,6 +6,19 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 import pytest  # noqa: E402
 
 
+def pytest_configure(config):
+    """Many tests compile the same small programs (each ``make_train`` is a new closure,
+    so JAX's in-memory cache misses); JAX's persistent cache, in a directory fresh for
+    this session, compiles each once. ``SAGS_BRAX_COMPILE_CACHE=0`` turns it off."""
+    import tempfile
+
+    from sags_brax import compile_cache
+
+    path = os.environ.get("SAGS_BRAX_TEST_CACHE") or tempfile.mkdtemp(prefix="sags-jit-")
+    os.environ.setdefault("SAGS_BRAX_CACHE", path)  # the CLI's main() uses the same one
+    compile_cache.enable(path)
+
+
 def tiny_config(**changes):
     """A config that trains in a second or two: for tests of plumbing, not of quality."""
     from sags_brax.config import Config

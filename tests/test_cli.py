@@ -215,3 +215,22 @@ def test_eval_writes_its_metrics(capsys, tmp_path):
     printed = json.loads(out)
     assert "protocol" not in printed
     assert printed == {k: v for k, v in ev.items() if k != "protocol"}
+
+
+def test_compile_cache_switch(monkeypatch, tmp_path):
+    import jax
+
+    from sags_brax import compile_cache
+
+    monkeypatch.setenv("SAGS_BRAX_CACHE", str(tmp_path / "c"))
+    assert compile_cache.cache_dir() == str(tmp_path / "c")
+    monkeypatch.setenv("SAGS_BRAX_COMPILE_CACHE", "0")
+    assert compile_cache.enable() is None  # off: JAX's setting untouched
+    monkeypatch.setenv("SAGS_BRAX_COMPILE_CACHE", "1")
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        assert compile_cache.enable() == str(tmp_path / "c")
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c")
+        assert (tmp_path / "c").is_dir()
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)

@@ -63,3 +63,15 @@ def test_lambda_l_unset_scales_with_skills():
     assert parse_override("lambda_l=1.5") == ("lambda_l", 1.5)
     with pytest.raises(ConfigError, match=r"lambda_l: expected float, got 'big'"):
         parse_override("lambda_l=big")
+
+
+def test_unset_iterations_follow_the_measured_schedule():
+    from sags_brax.commands.reproduce import REPRODUCE_ITERATIONS
+    from sags_brax.config import Config, default_iterations
+
+    assert Config().iterations == default_iterations("amoeba", 8) == 50
+    assert Config(skills=2).iterations == Config.for_env("amoeba", skills=2).iterations == 250
+    assert Config.for_env("planar").iterations == 250
+    assert Config(iterations=7).iterations == 7
+    assert Config().to_dict()["iterations"] == 50  # run directories hold the number
+    assert REPRODUCE_ITERATIONS == 250  # results/REPORT.md's schedule

@@ -371,7 +371,6 @@ def test_suite_input_errors_are_one_line(ant_env):
         parse_point("1,2", render.resolve("halfcheetah")[0])
 
 
-@pytest.mark.slow
 def test_render_suite_agent_video(gl, tmp_path, capsys):
     """A tiny untrained SAGS agent on ant (MJX): two random skills and a goal at 2,0 are
     filmed into a video whose frames change and are not blank; then the same through

@@ -12,8 +12,7 @@ from sags_brax.errors import InputError
 
 
 @pytest.mark.parametrize("name,feat,pos", [
-    ("ant", 2, 2), ("halfcheetah", 1, 1),
-    pytest.param("humanoid", 2, 2, marks=pytest.mark.slow)])  # humanoid compiles for minutes
+    ("ant", 2, 2), ("halfcheetah", 1, 1), ("humanoid", 2, 2)])
 def test_suite_env_resets_and_steps(name, feat, pos):
     env = sags_brax.make(name)
     spec = env.spec
@@ -50,8 +49,9 @@ def test_features_options_and_bad_names():
 
 def test_reset_at_moves_the_torso_and_keeps_the_observation():
     env = sags_brax.make("ant", random_start=False)
-    s0 = env.reset(jax.random.PRNGKey(0))
-    s1 = env.reset_at(jax.random.PRNGKey(0), jnp.array([3.0, -2.0]))
+    # jitted: run eagerly, MJX compiles about a thousand one-op programs
+    s0 = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    s1 = jax.jit(env.reset_at)(jax.random.PRNGKey(0), jnp.array([3.0, -2.0]))
     np.testing.assert_allclose(np.asarray(env.spec.position(s1)), [3.0, -2.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.obs), np.asarray(s0.obs), atol=1e-6)
 
@@ -61,7 +61,8 @@ def test_a_blow_up_is_flagged_and_frozen(field, value):
     # NaN or a value past BLOW_UP in MJX's own state (qpos / qvel; Brax mirrors them in
     # q / qd)
     env = sags_brax.make("ant")
-    s = env.reset(jax.random.PRNGKey(0))
+    reset = jax.jit(env.reset)  # eagerly, MJX compiles about a thousand one-op programs
+    s = reset(jax.random.PRNGKey(0))
     ps = s.pipeline_state
     mirror = {"qvel": "qd", "qpos": "q"}[field]
     ps = ps.replace(**{field: getattr(ps, field).at[0].set(value),
@@ -72,7 +73,7 @@ def test_a_blow_up_is_flagged_and_frozen(field, value):
     later = step(nxt, jnp.ones(env.action_size))
     assert float(later.info["bad"]) == 1.0  # stays flagged
     np.testing.assert_array_equal(np.asarray(later.obs), np.asarray(nxt.obs))  # frozen
-    fine = step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(env.action_size))
+    fine = step(reset(jax.random.PRNGKey(0)), jnp.zeros(env.action_size))
     assert float(fine.info["bad"]) == 0.0
 
 
@@ -98,8 +99,10 @@ def test_short_sags_run_on_ant_writes_a_loadable_run(tmp_path):
     assert all(math.isfinite(v) for m in agent.metrics for v in m.values())
     loaded = sags_brax.load(out)
     assert loaded.nets.learner.name == "sac" and loaded.spec.name == "ant"
+    # coverage and log q rollouts of one shape (4 x 20 steps, the episode length): one
+    # compiled rollout kernel serves both (compiling MJX is most of this test's time)
     proto = loaded.spec.protocol.replace(goals=3, goal_steps=15, coverage_skills=4,
-                                         coverage_steps=15, log_q_episodes=2)
+                                         coverage_steps=20, log_q_episodes=4)
     ev = sags_brax.evaluate(loaded, seed=1, protocol=proto)
     assert ev["env"] == "ant" and ev["coverage_cells"] >= 1 and ev["coverage"] >= 1
     assert 0.0 <= ev["goal_hit"] <= 1.0 and ev["random_policy"]["coverage_cells"] >= 1

@@ -32,7 +32,7 @@ import optax
 from brax.training.acme import running_statistics
 from flax import struct
 
-from sags_brax.networks import MLP, q_input
+from sags_brax.networks import MLP, q_input, scaled_update
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -88,18 +88,20 @@ class SACLearner:
         self.actor_tx = optax.adam(config.lr)
         self.critic_tx = optax.adam(config.lr)
         self.alpha_tx = optax.adam(config.lr)
+        self.unit_tx = optax.adam(1.0)  # for a traced rate (sweeps): same state
         self.tuned = config.alpha_mode == "tuned"
         self.target_entropy = (-float(self.act_size) if config.target_entropy is None
                                else float(config.target_entropy))
 
     # -- parameters --
-    def init(self, key: jax.Array) -> SACState:
+    def init(self, key: jax.Array, hp=None) -> SACState:
         ka, kc = jax.random.split(key)
         x = q_input(jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.n)))
         actor = self.actor_net.init(ka, x)
         critic = self.critic_net.init(kc, jnp.concatenate([x, jnp.zeros((1, self.act_size))],
                                                           -1))
-        log_alpha = jnp.asarray(math.log(self.cfg.alpha), jnp.float32)
+        log_alpha = (jnp.asarray(math.log(self.cfg.alpha), jnp.float32) if hp is None
+                     else jnp.log(jnp.asarray(hp["alpha"], jnp.float32)))
         return SACState(actor=actor, critic=critic, target=critic, log_alpha=log_alpha,
                         actor_opt=self.actor_tx.init(actor),
                         critic_opt=self.critic_tx.init(critic),
@@ -131,12 +133,14 @@ class SACLearner:
             [q_input(self._norm(stats, obs), w), action], -1))
 
     # -- acting --
-    def act(self, params, obs, w, key, temperature):
+    def act(self, params, obs, w, key, temperature, alpha=None):
         """Sample with the noise scaled by ``sqrt(min(temperature / alpha, 1))``;
-        ``temperature`` 0 takes ``tanh(mu)`` (it may be a traced scalar)."""
+        ``temperature`` 0 takes ``tanh(mu)`` (it may be a traced scalar). ``alpha`` is the
+        training temperature (default ``config.alpha``; a sweep member's own)."""
         mean, log_std = self._dist(params["actor"], params["obs_stats"], obs, w)
         t = jnp.asarray(temperature, jnp.float32)
-        scale = jnp.sqrt(jnp.clip(t / self.cfg.alpha, 0.0, 1.0))
+        ref = self.cfg.alpha if alpha is None else alpha
+        scale = jnp.sqrt(jnp.clip(t / ref, 0.0, 1.0))
         u = mean + scale * jnp.exp(log_std) * jax.random.normal(key, mean.shape)
         a = jnp.tanh(u)
         # entropy estimate of the acting distribution: -log pi(a) at the sample
@@ -150,7 +154,9 @@ class SACLearner:
         return state.replace(obs_stats=stats)
 
     # -- learning --
-    def update(self, state: SACState, batch, key):
+    def update(self, state: SACState, batch, key, hp=None):
+        """One critic, actor and (if tuned) temperature step. ``hp`` (``Config.hyper()``,
+        values possibly traced) overrides ``lr`` (sweeps; a fixed alpha is in the state)."""
         cfg = self.cfg
         w = batch.a * batch.c
         stats = state.obs_stats
@@ -166,7 +172,8 @@ class SACLearner:
             return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q.mean()
 
         (c_loss, q_mean), g = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-        upd, critic_opt = self.critic_tx.update(g, state.critic_opt, state.critic)
+        upd, critic_opt = scaled_update(self.critic_tx, self.unit_tx, hp, "lr", g,
+                                        state.critic_opt, state.critic)
         critic = optax.apply_updates(state.critic, upd)
 
         def actor_loss(p):
@@ -175,14 +182,16 @@ class SACLearner:
             return jnp.mean(alpha * logp - q), logp
 
         (a_loss, logp), g = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
-        upd, actor_opt = self.actor_tx.update(g, state.actor_opt, state.actor)
+        upd, actor_opt = scaled_update(self.actor_tx, self.unit_tx, hp, "lr", g,
+                                       state.actor_opt, state.actor)
         actor = optax.apply_updates(state.actor, upd)
 
         log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
         if self.tuned:
             ent_gap = jax.lax.stop_gradient(logp + self.target_entropy).mean()
             g = -ent_gap  # d/d log_alpha of -log_alpha * (log pi + target_entropy)
-            upd, alpha_opt = self.alpha_tx.update(g, alpha_opt, log_alpha)
+            upd, alpha_opt = scaled_update(self.alpha_tx, self.unit_tx, hp, "lr", g,
+                                           alpha_opt, log_alpha)
             log_alpha = optax.apply_updates(log_alpha, upd)
 
         target = optax.incremental_update(critic, state.target, cfg.tau)

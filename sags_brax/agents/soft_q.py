@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from sags_brax.networks import MLP, q_input
+from sags_brax.networks import MLP, q_input, scaled_update
 
 
 def soft_value(q: jax.Array, alpha: float) -> jax.Array:
@@ -70,8 +70,10 @@ class SoftQLearner:
         self.net = MLP(hidden=(config.hidden_size,) * config.hidden_layers,
                        out=self.table.shape[0])
         self.tx = optax.adamw(config.lr, weight_decay=config.weight_decay)
+        # the same optimiser at a unit rate, for a traced rate (sweeps): same state
+        self.tx_unit = optax.adamw(1.0, weight_decay=config.weight_decay)
 
-    def init(self, key: jax.Array) -> SoftQState:
+    def init(self, key: jax.Array, hp=None) -> SoftQState:
         q = self.net.init(key, q_input(jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.n))))
         return SoftQState(q=q, target=q, opt=self.tx.init(q), steps=jnp.zeros((), jnp.int32))
 
@@ -81,9 +83,10 @@ class SoftQLearner:
     def q_values(self, params, obs, w):
         return self.net.apply(params, q_input(obs, w))
 
-    def act(self, params, obs, w, key, temperature):
+    def act(self, params, obs, w, key, temperature, alpha=None):
         """Sample from ``softmax(Q / temperature)``; ``temperature`` 0 acts greedily (it
-        may be a traced scalar: one compiled rollout serves every temperature)."""
+        may be a traced scalar: one compiled rollout serves every temperature). ``alpha``
+        (the training temperature) is unused here; the SAC learner needs it."""
         q = self.q_values(params, obs, w)
         if isinstance(temperature, (int, float)):
             idx = act(key, q, temperature)
@@ -99,18 +102,21 @@ class SoftQLearner:
     def observe(self, state: SoftQState, obs) -> SoftQState:
         return state
 
-    def update(self, state: SoftQState, batch, key=None):
+    def update(self, state: SoftQState, batch, key=None, hp=None):
+        """One TD step. ``hp`` (``Config.hyper()``, values possibly traced) overrides
+        ``lr`` and ``alpha`` (sweeps); ``None`` uses the config's."""
         cfg = self.cfg
+        alpha = cfg.alpha if hp is None else hp["alpha"]
         w = batch.a * batch.c
 
         def loss_fn(p):
             q = self.net.apply(p, q_input(batch.obs, w))
             q_sa = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
             q_next = self.net.apply(state.target, q_input(batch.next_obs, w))
-            return td_loss(q_sa, batch.reward, q_next, cfg.alpha, cfg.discount), q_sa.mean()
+            return td_loss(q_sa, batch.reward, q_next, alpha, cfg.discount), q_sa.mean()
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q)
-        upd, opt = self.tx.update(grads, state.opt, state.q)
+        upd, opt = scaled_update(self.tx, self.tx_unit, hp, "lr", grads, state.opt, state.q)
         q = optax.apply_updates(state.q, upd)
         steps = state.steps + 1
         target = jax.lax.cond(steps % cfg.target_period == 0, lambda: q, lambda: state.target)

@@ -30,6 +30,7 @@ from sags_brax.commands.reproduce_report import table, write_report  # noqa: F40
 
 DEFAULT_SKILLS = (2, 8)
 RUNS_DIR = os.path.join("runs", "reproduce")
+REPRODUCE_ITERATIONS = 250  # the schedule results/REPORT.md was measured with
 SWEEP_ALPHAS = (0.0, 0.01, 0.25)
 
 
@@ -45,7 +46,7 @@ def add_parser(sub) -> None:
     p.add_argument("--skills", default=",".join(map(str, DEFAULT_SKILLS)),
                    help="comma list of skill counts (default 2,8)")
     p.add_argument("--iterations", type=int, help="training iterations per run (default: "
-                   "the Config default)")
+                   f"{REPRODUCE_ITERATIONS}, the report's schedule)")
     p.add_argument("--env", default="amoeba", help="environment (default amoeba)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config field for every run (repeatable)")
@@ -207,8 +208,10 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
     clock = _Clock()
     fields = dict(overrides or {})
     fields["env"] = env
+    # the report's schedule (its numbers were measured at 250), not the shorter default
     if iterations is not None:
         fields["iterations"] = iterations
+    fields.setdefault("iterations", REPRODUCE_ITERATIONS)
     base = Config.for_env(env, **{k: v for k, v in fields.items() if k != "env"})
     fig_dir = os.path.join(out, "figures")
     res = {"argv": argv, "seeds": list(seeds), "skills": list(skills), "config": base.to_dict(),

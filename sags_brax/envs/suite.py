@@ -92,6 +92,7 @@ class SuiteEnv(Env):
                 raise InputError(f"env {name!r} has no backend {backend!r} ({e}); "
                                  f"allowed: {', '.join(BACKENDS)}") from None
         self.name, self.backend_name = name, backend
+        self._obs_size: int | None = None
         self.random_start, self.terminate = bool(random_start), bool(terminate)
         one_d = name in ONE_D
         pos_names = ("x",) if one_d else ("x", "y")
@@ -108,7 +109,7 @@ class SuiteEnv(Env):
             names, zero = pos_names + tuple(f"v{n}" for n in pos_names), tuple(range(p, 2 * p))
         elif feature == "obs":
             feats, names, zero = (lambda s: s.obs), tuple(
-                f"obs{i}" for i in range(self._env.observation_size)), ()
+                f"obs{i}" for i in range(self.observation_size)), ()
         else:
             raise feature_error(name, feature, kinds)
         self.feature = feature
@@ -155,7 +156,12 @@ class SuiteEnv(Env):
 
     @property
     def observation_size(self) -> int:
-        return self._env.observation_size
+        """From the shape of a traced reset: Brax's own property runs ``reset`` eagerly,
+        which on MJX compiles about a thousand small programs (30 s on 2 cores)."""
+        if self._obs_size is None:
+            obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
+            self._obs_size = int(obs.shape[-1])
+        return self._obs_size
 
     @property
     def action_size(self) -> int:

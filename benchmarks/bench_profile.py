@@ -1,0 +1,130 @@
+"""Where a training iteration's time goes, and how far each part is from this machine's
+limit, measured in one run.
+
+    python benchmarks/bench_profile.py [--config author|default] [--repeats 5]
+
+Parts of one iteration (each jitted alone, timed after compile, median of ``--repeats``):
+collection (the env and the policy, ``num_envs`` episodes), relabelling (the encoder over
+the buffer), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``), the
+encoder updates, and the host round trip of the metrics. Then the limits, at the same
+shapes: the update loop's throughput against a bare ``lax.scan`` chain of the same matrix
+products (per update and layer: the online and target forward ``x W``, the backward
+``dY W^T`` and ``X^T dY``). Both do the same matrix-product FLOPs (counted from the
+shapes: XLA's cost analysis counts a loop body once), so the ratio of their times is the
+update loop's fraction of the bare chain's throughput.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+
+from sags_brax.config import Config, author_config
+from sags_brax.train import make_train
+
+
+def timed(f, *args, repeats: int):
+    jax.block_until_ready(f(*args))  # compile
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), min(ts), max(ts)
+
+
+def matmul_flops(sizes, batch: int, updates: int) -> float:
+    """Matrix-product FLOPs of ``updates`` updates: 4 products per layer (2 forward, 2
+    backward) of ``2 * batch * a * b`` each."""
+    return updates * 4 * sum(2.0 * batch * a * b for a, b in zip(sizes[:-1], sizes[1:],
+                                                                  strict=True))
+
+
+def bare_chain(sizes, batch: int, updates: int):
+    """A ``lax.scan`` of the update's matrix products at its shapes: per layer, the
+    online and target forward ``x W``, and backward ``dY W^T`` and ``X^T dY``."""
+    key = jax.random.PRNGKey(0)
+    ws = [jax.random.normal(key, (a, b)) * 0.05 for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
+    x0 = jax.random.normal(key, (batch, sizes[0]))
+
+    @jax.jit
+    def run(ws, x0):
+        def body(ws, _):
+            x, xt, acts = x0, x0, []
+            for w in ws:
+                acts.append(x)
+                x = jnp.tanh(x @ w)
+                xt = jnp.tanh(xt @ w)
+            dy = x - xt
+            grads = []
+            for w, a in zip(reversed(ws), reversed(acts), strict=True):
+                grads.append(a.T @ dy)
+                dy = dy @ w.T
+            ws = [w - 1e-6 * g for w, g in zip(ws, reversed(grads), strict=True)]
+            return ws, ()
+        ws, _ = jax.lax.scan(body, ws, None, length=updates)
+        return ws
+    return run, (ws, x0)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", choices=("author", "default"), default="author")
+    p.add_argument("--repeats", type=int, default=5)
+    args = p.parse_args()
+    cfg = author_config() if args.config == "author" else Config()
+    init, step = make_train(cfg)
+    state = jax.jit(init)(jax.random.PRNGKey(0))
+    jstep = jax.jit(step)
+    for _ in range(3):  # fill the buffer a little
+        state, _ = jstep(state)
+
+    # the parts, through the same functions the step uses
+    from sags_brax.agents import make_learner
+    from sags_brax.train import make_env
+    env = make_env(cfg)
+    learner = make_learner(cfg, env)
+    buf = state.buffer
+
+    @jax.jit
+    def updates(agent, key):
+        idx = buf.sample_indices(key, (cfg.q_updates, cfg.batch_size))
+
+        def body(a, i):
+            return learner.update(a, buf.gather(*i))[0], ()
+        return jax.lax.scan(body, agent, idx)[0]
+
+    key = jax.random.PRNGKey(1)
+    t_step = timed(lambda s: jstep(s)[1], state, repeats=args.repeats)
+    t_upd = timed(updates, state.agent, key, repeats=args.repeats)
+    sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
+        [learner.table.shape[0]]
+    chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
+    t_chain = timed(chain, *chain_args, repeats=args.repeats)
+    f_upd = f_chain = matmul_flops(sizes, cfg.batch_size, cfg.q_updates)
+    _, m = jstep(state)
+    jax.block_until_ready(m)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        jax.device_get(m)
+    t_host = (time.perf_counter() - t0) / 20
+
+    print(f"config: {args.config} ({cfg.num_envs} envs x {cfg.episode_length} steps, "
+          f"{cfg.q_updates} updates of batch {cfg.batch_size}, {cfg.hidden_layers} x "
+          f"{cfg.hidden_size}); median (min-max) of {args.repeats}")
+    print(f"whole iteration          {t_step[0]:.3f} s ({t_step[1]:.3f}-{t_step[2]:.3f})")
+    print(f"policy update loop       {t_upd[0]:.3f} s ({t_upd[1]:.3f}-{t_upd[2]:.3f}) = "
+          f"{t_upd[0] / t_step[0]:.0%} of the iteration; {f_upd / 1e9:.2f} GFLOP, "
+          f"{f_upd / t_upd[0] / 1e9:.1f} GFLOP/s")
+    print(f"bare matmul chain        {t_chain[0]:.3f} s ({t_chain[1]:.3f}-{t_chain[2]:.3f}); "
+          f"{f_chain / 1e9:.2f} GFLOP, {f_chain / t_chain[0] / 1e9:.1f} GFLOP/s")
+    print(f"update loop / bare chain throughput: {t_chain[0] / t_upd[0]:.2f}")
+    print(f"metrics host round trip  {t_host * 1e3:.2f} ms")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""Seeds and sweeps in one program (sags_brax.sweep): member k is the single run with its
+seed and values; every member directory is a normal run; bad sweeps fail before writing."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from conftest import tiny_config
+
+import sags_brax
+from sags_brax.cli import main
+from sags_brax.sweep import SweepError, members, parse_grid
+
+KEYS = ("log_q", "reward", "q_loss", "encoder_loss", "latent_step")
+
+
+def _curves(agent):
+    return np.array([[r[k] for k in KEYS] for r in agent.metrics])
+
+
+def test_member_equals_single_run(tmp_path):
+    cfg = tiny_config(iterations=3, seed=5)
+    out = str(tmp_path / "sweep")
+    names, agents = sags_brax.sweep(cfg, out, seeds=2, grid={"lr": [1e-3, 3e-4]},
+                                    progress=False, evaluate_at_end=False)
+    assert names == ["lr0.001_seed5", "lr0.001_seed6", "lr0.0003_seed5", "lr0.0003_seed6"]
+    for k in (1, 2):  # another seed; another learning rate
+        member = agents[k]
+        assert member.config == cfg.replace(seed=5 + k % 2, lr=[1e-3, 3e-4][k // 2])
+        single = sags_brax.train(member.config, progress=False, evaluate_at_end=False)
+        np.testing.assert_allclose(_curves(member), _curves(single), rtol=2e-3, atol=2e-3)
+    # members really differ (the seed and the rate reach the program)
+    assert np.abs(_curves(agents[0]) - _curves(agents[1])).max() > 1e-2
+    assert np.abs(_curves(agents[0]) - _curves(agents[2])).max() > 1e-3
+
+    # each member is a normal run directory: loadable, resumable
+    d = os.path.join(out, names[3])
+    assert sags_brax.load(d).config.lr == 3e-4
+    resumed = sags_brax.train(None, d, resume=True, iterations=4, progress=False,
+                              evaluate_at_end=False)
+    assert [r["iteration"] for r in resumed.metrics] == [1, 2, 3, 4]
+    meta = json.loads(open(os.path.join(out, "sweep.json")).read())
+    assert meta["members"] == names
+    summary = json.loads(open(os.path.join(out, "summary.json")).read())
+    assert [g["members"] for g in summary["groups"]] == [2, 2]
+    assert "| lr | members |" in open(os.path.join(out, "summary.md")).read()
+
+
+def test_summary_means_over_seeds():
+    from sags_brax.sweep import summarise
+
+    class A:
+        def __init__(self, hit):
+            self.eval, self.error = {"goal_hit": hit}, None
+
+    cfgs = [tiny_config(seed=s, alpha=a) for a in (0.1, 0.2) for s in (0, 1)]
+    rows, groups = summarise(["a", "b", "c", "d"], cfgs, [A(0.2), A(0.6), A(1.0), A(1.0)],
+                             {"alpha": [0.1, 0.2]})
+    assert groups[0]["goal_hit"] == pytest.approx(0.4)
+    assert groups[0]["goal_hit_std"] == pytest.approx(0.2)
+    assert groups[1]["goal_hit_std"] == 0.0 and rows[1]["seed"] == 1
+
+
+@pytest.mark.parametrize("seeds, grid, match", [
+    (0, None, "--seeds 0 is out of range; allowed: an integer >= 1"),
+    (2, {"skills": [2, 4]}, "--grid skills: it changes the program's shapes"),
+    (2, {"bogus": [1.0]}, "--grid bogus: no such config field"),
+    (1, {"alpha": [0.1, -1.0]}, "--grid: alpha: -1.0 is out of range"),
+])
+def test_bad_sweeps_fail_before_writing(tmp_path, seeds, grid, match):
+    out = tmp_path / "never"
+    with pytest.raises(SweepError, match=match):
+        sags_brax.sweep(tiny_config(), str(out), seeds=seeds, grid=grid, progress=False)
+    assert not out.exists()
+
+
+def test_parse_grid():
+    assert parse_grid(["lr=1e-3,3e-4", "alpha=0.1"]) == {"lr": [1e-3, 3e-4], "alpha": [0.1]}
+    with pytest.raises(SweepError, match="expected comma-separated numbers"):
+        parse_grid(["lr=fast"])
+    with pytest.raises(SweepError, match="given twice"):
+        parse_grid(["lr=1", "lr=2"])
+    assert len(members(tiny_config(), 3, {"lr": [1e-3, 2e-3]})) == 6
+
+
+def test_cli_sweep_errors(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["train", "--seeds", "0", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == \
+        "sags-brax: error: --seeds 0 is out of range; allowed: an integer >= 1"
+    assert main(["train", "--grid", "episode_length=10,20", "--out", str(out)]) == 2
+    assert "sweepable: lr, encoder_lr, alpha, lambda_l, reward_scale" in capsys.readouterr().err
+    assert main(["train", "--resume", str(out), "--seeds", "2"]) == 2
+    assert "--seeds cannot be used with --resume" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_sweep_dir_is_refused_unless_forced_and_ours(tmp_path):
+    from sags_brax.runner import RunDirError
+
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(RunDirError, match="already exists; use --force to start over"):
+        sags_brax.sweep(tiny_config(), str(out), seeds=2, progress=False)
+    with pytest.raises(RunDirError, match="not a sags_brax sweep directory "
+                       r"\(no sweep.json\)"):
+        sags_brax.sweep(tiny_config(), str(out), seeds=2, force=True, progress=False)
+    assert sorted(os.listdir(out)) == ["notes.txt"]
