@@ -79,6 +79,11 @@ def members(config: Config, seeds: int = 1, grid: dict | None = None):
             name = "_".join([f"{k}{v:g}" for k, v in zip(keys, combo, strict=True)]
                             + [f"seed{cfg.seed}"])
             out.append((name, cfg))
+    names = [n for n, _ in out]
+    if len(set(names)) < len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise SweepError(f"--grid: two members would both be named {dup!r}; give each field "
+                         "distinct values (as %g prints them)")
     return out
 
 

@@ -82,6 +82,8 @@ def test_parse_grid():
     with pytest.raises(SweepError, match="given twice"):
         parse_grid(["lr=1", "lr=2"])
     assert len(members(tiny_config(), 3, {"lr": [1e-3, 2e-3]})) == 6
+    with pytest.raises(SweepError, match="both be named 'lr0.001_seed0'"):
+        members(tiny_config(), 1, {"lr": [1e-3, 1e-3]})
 
 
 def test_cli_sweep_errors(tmp_path, capsys):
