@@ -249,7 +249,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         mem = members[0]
         ckpt = checkpoint.latest_checkpoint(mem.out)
         if ckpt is not None:
-            state = checkpoint.restore(ckpt, parallel.to_host(state))
+            # a template this process can read: split arrays are gathered first
+            state = checkpoint.restore(ckpt, state if mesh is None else parallel.to_host(state))
             if shardings is not None:
                 state = parallel.place(state, shardings)
             start_iter = int(parallel.to_host(state.iteration))

@@ -58,9 +58,8 @@ def members(config: Config, seeds: int = 1, grid: dict | None = None):
     grid = dict(grid or {})
     for key, values in grid.items():
         if key not in SWEEPABLE:
-            known = {f for f in Config.help()}
             why = ("it changes the program's shapes or branches, so it cannot vary inside "
-                   "one program" if key in known else "no such config field")
+                   "one program" if key in Config.help() else "no such config field")
             raise SweepError(f"--grid {key}: {why}; sweepable: {', '.join(SWEEPABLE)}")
         if not values or not all(isinstance(v, (int, float)) and math.isfinite(v)
                                  for v in values):
