@@ -21,7 +21,8 @@ class RunError(InputError):
 
 class Agent:
     """Encoder + policy, with the env they were trained on (``agent.env.spec`` says what
-    the features, positions and goals are).
+    the features, positions and goals are) and the method (``agent.method``: SAGS, DIAYN or
+    METRA; the encoder is its representation).
 
     ``encode(features)``: latents ``L(s)``; ``rollout(w, steps, key, alpha, start)``: the
     records of one rollout under the fixed skill ``w = A * C`` (a dict of arrays ``obs``,
@@ -44,10 +45,35 @@ class Agent:
     def spec(self):
         return self.env.spec
 
+    @property
+    def method(self):
+        """The skill-discovery method (``sags_brax.methods``) the agent was trained with."""
+        return self.nets.method
+
+    def sample_skills(self, key, count: int) -> np.ndarray:
+        """``[count, skills]`` skills ``w`` from the method's prior (SAGS: ``A * C`` with
+        ``C`` uniform +-1, ``A`` by ``config.attention``)."""
+        a, c = self.method.sample(key, int(count))
+        return np.asarray(a * c)
+
+    def best_skill(self, goal, steps: int = 400, key=None, alpha: float = 0.0, start=None):
+        """Best-of-K, the goal reaching of a method without a planner (DIAYN): roll out
+        each of the method's ``basis_skills`` (DIAYN's K one-hots; ``+-e_i`` for the others)
+        for ``steps`` steps from ``start`` and return ``(w, records)`` of the one that ends
+        nearest ``goal``."""
+        g = self.spec.check_points(goal, "goal")[0]
+        check_run_args(steps=steps, alpha=alpha)
+        from sags_brax import batched
+
+        ws = self.method.basis_skills(self.skills)
+        recs = batched.rollouts(self, ws, int(steps), float(alpha), key, start)
+        best = int(np.argmin(np.linalg.norm(recs["pos"][:, -1] - g, axis=-1)))
+        return ws[best], {k: v[best] for k, v in recs.items()}
+
     def policy(self, policy_params=None, enc_params=None):
         return make_policy(self.env, self.nets,
                            self.policy_params if policy_params is None else policy_params,
-                           self.enc_params if enc_params is None else enc_params, self.config)
+                           self.enc_params if enc_params is None else enc_params)
 
     def encode(self, features) -> jax.Array:
         """``L(s)`` for features ``[..., feature_size]`` (``env.spec.features``; for
@@ -87,6 +113,9 @@ class Agent:
         if not self.spec.can_plan:
             raise InputError(f"{self.spec.name} with features {self.spec.feature!r} cannot "
                              "plan to goals: its features do not hold the position")
+        if not self.method.can_plan:
+            raise InputError(f"method {self.method.name} has no zero-shot planner; pick a "
+                             "skill by rolling each out (Agent.best_skill)")
         wps = self.spec.check_points(waypoints, "waypoint")
         from sags_brax import batched
 

@@ -19,8 +19,8 @@ from sags_brax.errors import InputError
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
 CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
-                ("skills", "--skills"), ("seed", "--seed"), ("seeds", "--seeds"),
-                ("grid", "--grid"))
+                ("method", "--method"), ("skills", "--skills"), ("seed", "--seed"),
+                ("seeds", "--seeds"), ("grid", "--grid"))
 
 
 class UsageError(InputError):
@@ -94,7 +94,8 @@ def _config_epilog() -> str:
     for f in dataclasses.fields(Config):
         if f.name == "version":
             continue
-        lines.append(f"  {f.name:<20} default {f.default!r:<10} {f.metadata['help']}")
+        default = "unset" if f.default is None else repr(f.default)
+        lines.append(f"  {f.name:<20} default {default:<10} {f.metadata['help']}")
     return "\n".join(lines)
 
 
@@ -109,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="train SAGS skills", epilog=_config_epilog(),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     t.add_argument("--env", help="environment (default amoeba)")
+    t.add_argument("--method", help="skill-discovery method: sags (default), diayn or metra")
     t.add_argument("--skills", type=int, help="number of skills (default 8)")
     t.add_argument("--seed", type=int, help="random seed (default 0)")
     t.add_argument("--iterations", type=int, help="training iterations")
@@ -160,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", help="write the trajectory to this JSON file")
 
-    for name in ("render", "figures", "reproduce"):
+    for name in ("render", "figures", "reproduce", "compare"):
         mod = _optional_command(name)
         if mod is not None:
             mod.add_parser(sub)
@@ -212,13 +214,13 @@ def cmd_train(args) -> int:
     for text in args.set:
         k, v = parse_override(text)
         fields[k] = v
-    for k in ("env", "skills", "seed", "iterations"):
+    for k in ("env", "method", "skills", "seed", "iterations"):
         if getattr(args, k) is not None:
             fields[k] = getattr(args, k)
     config = Config.for_env(fields.pop("env", "amoeba"), **fields)
     if args.seeds is not None or args.grid:
         return _train_sweep(args, config)
-    out = args.out or os.path.join("runs", f"{config.env}-n{config.skills}-s{config.seed}")
+    out = args.out or os.path.join("runs", f"{_run_stem(config)}-s{config.seed}")
     agent = train(config, out, force=args.force, progress=not args.quiet,
                   evaluate_at_end=not args.no_eval, devices=args.devices)
     if args.process_id:
@@ -253,7 +255,7 @@ def _train_sweep(args, config) -> int:
 
         # the members split over as many devices (cores) as divide their number
         devices = max(d for d in range(1, jax.device_count() + 1) if len(mem) % d == 0)
-    out = args.out or os.path.join("runs", f"{config.env}-n{config.skills}-sweep")
+    out = args.out or os.path.join("runs", f"{_run_stem(config)}-sweep")
     names, agents = sweep(config, out, seeds=seeds, grid=grid, force=args.force,
                           progress=not args.quiet, evaluate_at_end=not args.no_eval,
                           devices=devices)
@@ -268,6 +270,12 @@ def _train_sweep(args, config) -> int:
             row["error"] = agent.error
         print(json.dumps(row))
     return 0
+
+
+def _run_stem(config) -> str:
+    """``amoeba-n8`` (SAGS) or ``amoeba-diayn-n8``: the start of a default run directory."""
+    method = "" if config.method == "sags" else f"-{config.method}"
+    return f"{config.env}{method}-n{config.skills}"
 
 
 def _print_eval(ev) -> None:

@@ -33,6 +33,14 @@ def default_iterations(env: str, skills: int) -> int:
     return MEASURED_ITERATIONS.get((env, skills), DEFAULT_ITERATIONS)
 
 
+def method_defaults(method: str) -> dict:
+    """The fields an unset value of which ``method`` resolves (``methods.METHOD_DEFAULTS``;
+    an unknown method resolves nothing and fails its field check)."""
+    from sags_brax.methods import METHOD_DEFAULTS
+
+    return dict(METHOD_DEFAULTS.get(method, {}))
+
+
 class ConfigError(InputError):
     """A config field has a bad value; the message names the field and what is allowed."""
 
@@ -51,6 +59,9 @@ class Config:
                              kind=str)
     terminate: bool = _f(False, "keep Brax's early termination (suite envs; off: whole "
                          "episodes)")
+    method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra "
+                     "(sags_brax.methods); only the skill prior, the intrinsic reward and the "
+                     "representation's objective change", choices=("sags", "diayn", "metra"))
     agent: str = _f("auto", "policy learner: soft_q (discrete action table), sac "
                     "(continuous), auto = by the env's action space",
                     choices=("auto", "soft_q", "sac"))
@@ -70,8 +81,10 @@ class Config:
                         "then L1-normalised", choices=("exp", "uniform"))
     latent_scale: float = _f(10.0, "static scale on the encoder output so that latent steps "
                              "span about (-1, 1)", lo=1e-6, hi=1e6)
-    reward_scale: float = _f(100.0, "static scale on the SAGS reward (mean |r| about 1)",
-                             lo=1e-6, hi=1e6)
+    reward_scale: float | None = _f(None, "static scale on the intrinsic reward; unset: "
+                                    "the method's (100 for sags: mean |r| about 1; 1 for "
+                                    "diayn and metra, their papers' unscaled rewards)",
+                                    lo=1e-6, hi=1e6, kind=float)
     sigmoid_floor: float = _f(1e-3, "sigmoid clamped below at this value inside the log "
                               "(0 disables)", lo=0.0, hi=0.5)
     relabel: bool = _f(True, "recompute buffer rewards with the current encoder every "
@@ -86,7 +99,10 @@ class Config:
                                 "1 at 8 skills and 2 at 2", lo=0.0, hi=1e6, kind=float)
     l2_penalty: str = _f("norm", "J_L's L2 term on latent steps: norm = ||dl||_2 (the paper), "
                          "squared = ||dl||_2^2", choices=("norm", "squared"))
-    encoder_lr: float = _f(3e-6, "encoder learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
+    encoder_lr: float | None = _f(None, "learning rate (AdamW) of the representation (the "
+                                  "SAGS encoder, DIAYN's discriminator, METRA's phi and its "
+                                  "dual); unset: the method's (3e-6 sags, 3e-4 diayn, 1e-4 "
+                                  "metra)", lo=0.0, hi=1.0, open_lo=True, kind=float)
     encoder_batch_size: int = _f(256, "encoder minibatch (transitions)", lo=1, hi=10**6)
     encoder_epochs: int = _f(1, "epochs of encoder updates over each new batch", lo=0, hi=1000)
     # --- soft Q-learning ---
@@ -122,6 +138,9 @@ class Config:
             _check_field(f, getattr(self, f.name))
         if self.iterations is None:  # resolved once: to_dict() and run dirs hold the number
             object.__setattr__(self, "iterations", default_iterations(self.env, self.skills))
+        for k, v in method_defaults(self.method).items():  # likewise, by the method
+            if getattr(self, k) is None:
+                object.__setattr__(self, k, v)
         from sags_brax import envs
 
         if self.env not in envs.ENV_NAMES:
@@ -195,7 +214,8 @@ class Config:
         except ValueError as e:
             raise ConfigError(f"env: {e}") from None
         plain = Config().to_dict()
-        plain.pop("iterations")  # unset: resolved for this env and skill count
+        for k in ("iterations", *method_defaults("sags")):  # unset: resolved for this
+            plain.pop(k)                                    # env, skill count and method
         return from_dict({**plain, **base, "env": env, **changes})
 
     # --- (de)serialisation ---
@@ -203,7 +223,14 @@ class Config:
         return dataclasses.asdict(self)
 
     def replace(self, **changes) -> Config:
-        return from_dict({**self.to_dict(), **changes})
+        """A copy with ``changes``. A change of ``method`` also re-resolves the fields that
+        still hold the old method's defaults (``methods.METHOD_DEFAULTS``)."""
+        d = self.to_dict()
+        if changes.get("method", self.method) != self.method:
+            for k, v in method_defaults(self.method).items():
+                if k not in changes and d[k] == v:
+                    d[k] = None
+        return from_dict({**d, **changes})
 
     @staticmethod
     def help() -> dict[str, str]:

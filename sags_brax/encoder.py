@@ -1,4 +1,5 @@
-"""The state encoder L and its loss J_L (Sec. III-E)."""
+"""The state encoder L and its loss J_L (Sec. III-E); the network is built by the method
+(``sags_brax.methods``)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,6 @@ import jax.numpy as jnp
 
 from sags_brax.networks import MLP
 from sags_brax.skills import clamped_log_sigmoid
-
-
-def make_encoder(n: int, hidden_layers: int, hidden_size: int) -> MLP:
-    return MLP(hidden=(hidden_size,) * hidden_layers, out=n)
 
 
 def encode(net: MLP, params, feat: jax.Array, scale: float) -> jax.Array:

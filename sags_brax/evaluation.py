@@ -4,7 +4,8 @@ The protocol is the env's (``env.spec.protocol``, ``sags_brax.envs.spec.EvalProt
 positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of the result:
 
 - ``log_q``: mean over episodes of ``log q(z | L(s_T) - L(s_0))`` (eq. 13), for random
-  skills acting at the training temperature for one training episode length.
+  skills acting at the training temperature for one training episode length (DIAYN:
+  ``log q(z | f(s_T)) - log p(z)``; METRA has no q: ``None``).
 - ``coverage``, ``coverage_cells``: cells of side ``protocol.cell`` of the position plane
   visited by ``coverage_skills`` random skills' ``coverage_steps``-step rollouts from the
   start at ``coverage_alpha`` (0: deterministic); ``coverage`` is the fraction of the
@@ -16,7 +17,11 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
   the origin for each, comes within ``radius`` of at any step / at the last step, in
   ``goal_steps`` steps at ``plan_alpha``; ``goal_dist``: mean final distance;
   ``goal_steps``: mean steps to first arrival (a miss counts ``goal_steps``). Absent
-  (``None``) where the features do not hold the position.
+  (``None``) where the features do not hold the position. ``goal_rule`` says how the
+  skill was chosen: ``planner`` (the method's zero-shot rule: SAGS's Algorithm 2,
+  METRA's ``z = dphi / ||dphi||``) or ``best_of_k`` for a method without one (DIAYN: every
+  skill is rolled out for ``goal_steps`` steps and the one ending nearest the goal kept,
+  an open-loop choice that sees the outcome; no waypoint tours).
 - ``waypoint_done``: fraction of waypoint tours (``tour_waypoints`` random waypoints each)
   completed (``None`` when ``tours`` is 0).
 - ``random_policy`` and ``untrained`` (with ``chance=True``): the same numbers for
@@ -31,7 +36,7 @@ import jax
 import numpy as np
 
 from sags_brax.envs.spec import EvalProtocol
-from sags_brax.skills import log_q, sample_skills
+from sags_brax.skills import sample_skills
 
 __all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
 
@@ -84,12 +89,15 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     def goals_and_tours(random: bool) -> dict:
         if not plan:
             return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
-                    "waypoint_done": None}
+                    "waypoint_done": None, "goal_rule": None}
         goals = np.asarray(spec.sample_goals(k_goal, (p.goals, 1)))
+        if not random and not agent.method.can_plan:
+            return best_of_k(agent, goals[:, 0], p, k_plan)
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
                                       p.rule, k_plan, random=random)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
+        res["goal_rule"] = "planner"
         if p.tours > 0:
             tours = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
             _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius,
@@ -98,21 +106,46 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         return res
 
     res_goals = goals_and_tours(False)
-    a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
-    cov = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov)
-    a2, c2 = sample_skills(k_lq_z, p.log_q_episodes, n, cfg.attention)
+    method = agent.method
+    if method.name == "sags":  # Fig. 4's prior: A ~ Exp(1) whatever the training attention
+        a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
+        w_cov = a * c
+    else:
+        w_cov = agent.sample_skills(k_cov_z, p.coverage_skills)
+    cov = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov)
+    a2, c2 = method.sample(k_lq_z, p.log_q_episodes)
     lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
-    out["log_q"] = float(np.mean(np.asarray(log_q(a2, c2, lat[:, 1] - lat[:, 0]))))
+    score = method.score(a2, c2, lat[:, 0], lat[:, 1])
+    out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
     out.update(_spread(spec, cov["pos"]))
     out.update(res_goals)
     if chance:
-        rnd = batched.rollouts(agent, a * c, p.coverage_steps, p.coverage_alpha, k_cov,
+        rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
                                random=True)
         out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
         out["untrained"] = _untrained(agent, seed, p)
-    out.update(seed=int(seed), env=spec.name, features=spec.feature, protocol=asdict(p))
+    out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
+               protocol=asdict(p))
     return out
+
+
+def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
+    """The goal row of a method without a planner (DIAYN): roll out each of its skills
+    (``method.basis_skills``) once from the start for ``goal_steps`` steps at
+    ``plan_alpha``; for each goal ``[G, P]`` keep the rollout that ends nearest it and score
+    that one as a planned path (``goal_metrics``)."""
+    from sags_brax import batched
+
+    p = protocol
+    ws = agent.method.basis_skills(agent.skills)
+    pos = batched.rollouts(agent, ws, p.goal_steps, p.plan_alpha, key)["pos"]  # [K, T+1, P]
+    best = np.argmin(np.linalg.norm(pos[None, :, -1] - goals[:, None], axis=-1), axis=1)
+    path = pos[best]                                                          # [G, T+1, P]
+    inside = np.linalg.norm(path - goals[:, None], axis=-1) < p.radius
+    reached = np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
+    res = goal_metrics(path, goals, reached, p.radius, p.goal_steps)
+    return {**res, "waypoint_done": None, "goal_rule": "best_of_k"}
 
 
 def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
@@ -121,6 +154,6 @@ def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
 
     fresh = untrained(agent.config, agent.env)
     res = evaluate(fresh, seed, protocol, chance=False)
-    for k in ("seed", "env", "features", "protocol"):
+    for k in ("seed", "env", "features", "method", "protocol"):
         res.pop(k)
     return res

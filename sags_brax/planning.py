@@ -1,7 +1,8 @@
 """Zero-shot motion planning (Algorithm 2, Sec. III-F) and skill rollouts.
 
 Each step of closed-loop planning: ``dl = L(target) - L(s_t)``, ``C = sign(dl)`` and an
-attention ``A`` by one of three rules, then act with ``w = A * C``. The target is the
+attention ``A`` by one of three rules, then act with ``w = A * C`` (SAGS; another method
+plans by its own rule, ``sags_brax.methods``: METRA's ``w = dl / ||dl||``). The target is the
 env's ``spec.target_features(features(s_t), goal)`` (the goal's position, zero velocity
 where velocity is a feature; ``sags_brax.envs.spec``), so planning runs in any feature
 space and arrival is measured in the env's position plane.
@@ -42,12 +43,21 @@ def plan_skill(dl: jax.Array, rule: str = "direction"):
 
 
 class Policy:
-    """What a rollout needs: the env, ``act(obs, w, key, temperature) -> env action`` and
-    ``latent_fn(features) -> L``, both closing over parameters."""
+    """What a rollout needs: the env, ``act(obs, w, key, temperature) -> env action``,
+    ``latent_fn(features) -> L`` (both closing over parameters) and ``plan_fn(L(target),
+    L(s), rule) -> w``, the method's zero-shot skill (``plan_skill`` for SAGS)."""
 
-    def __init__(self, env, act, latent_fn):
+    def __init__(self, env, act, latent_fn, plan_fn=None):
         self.env, self.act, self.latent_fn = env, act, latent_fn
+        self.plan_fn = sags_plan if plan_fn is None else plan_fn
         self.spec = env.spec
+
+
+def sags_plan(target: jax.Array, now: jax.Array, rule: str = "direction") -> jax.Array:
+    """Algorithm 2's skill towards a target: ``w = A * C`` of ``plan_skill(L(target) -
+    L(s_t), rule)``."""
+    a, c = plan_skill(target - now, rule)
+    return a * c
 
 
 def _record(pol: Policy, state) -> dict:
@@ -120,9 +130,9 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
             action = random_action(pol.env, kk)
         else:
             feat = spec.features(state)
-            dl = pol.latent_fn(spec.target_features(feat, waypoints[i])) - pol.latent_fn(feat)
-            a, c = plan_skill(dl, rule)
-            action = pol.act(state.obs, a * c, kk, alpha)
+            w = pol.plan_fn(pol.latent_fn(spec.target_features(feat, waypoints[i])),
+                            pol.latent_fn(feat), rule)
+            action = pol.act(state.obs, w, kk, alpha)
             if random is not False:  # a traced flag
                 action = jnp.where(random, random_action(pol.env, kk), action)
         return (pol.env.step(state, action), i, reached, t + 1), _record(pol, state)
@@ -135,15 +145,13 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
     return _stack(recs, _record(pol, last)), reached
 
 
-def make_policy(env, nets, policy_params, enc_params, config) -> Policy:
-    from sags_brax.encoder import encode
-
-    learner = nets.learner
+def make_policy(env, nets, policy_params, enc_params) -> Policy:
+    learner, method = nets.learner, nets.method
 
     def act(obs, w, key, temperature):
         return learner.act(policy_params, obs, w, key, temperature)[0]
 
     def latent_fn(feat):
-        return encode(nets.encoder, enc_params, feat, config.latent_scale)
+        return method.represent(enc_params, feat)
 
-    return Policy(env, act, latent_fn)
+    return Policy(env, act, latent_fn, method.plan)

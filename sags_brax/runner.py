@@ -46,7 +46,7 @@ def _check_divergence(metrics: dict, iteration: int) -> None:
         raise DivergenceError(f"training diverged at iteration {iteration}: the physics of "
                               "every episode blew up (NaN or huge values)")
     for name in GUARDED:
-        v = metrics[name]
+        v = metrics.get(name, 0.0)  # log_q is absent for a method without it (METRA)
         if not math.isfinite(v):
             raise DivergenceError(f"training diverged at iteration {iteration}: {name} is {v}")
     if metrics["latent_step_max"] > MAX_LATENT_STEP:
@@ -266,7 +266,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     if progress:
         from tqdm import tqdm
 
-        desc = f"sags {config.env} n={config.skills}" + (f" x{len(members)}" if batched else "")
+        desc = f"{config.method} {config.env} n={config.skills}" + (
+            f" x{len(members)}" if batched else "")
         bar = None if not main else tqdm(total=config.iterations, initial=start_iter,
                                          unit="it", file=sys.stderr, dynamic_ncols=True,
                                          desc=desc)
@@ -301,8 +302,9 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             if bar is not None:
                 sps = steps_per_iter * len(members) / max(now - t_last, 1e-9)
                 mean = {n: sum(x[n] for x in shown) / len(shown)
-                        for n in ("log_q", "reward", "entropy")}
-                bar.set_postfix(sps=f"{sps:,.0f}", log_q=f"{mean['log_q']:.3f}",
+                        for n in ("log_q", "reward", "entropy") if n in shown[0]}
+                bar.set_postfix(sps=f"{sps:,.0f}", **({"log_q": f"{mean['log_q']:.3f}"}
+                                                      if "log_q" in mean else {}),
                                 r=f"{mean['reward']:.2f}", H=f"{mean['entropy']:.2f}",
                                 refresh=False)
                 bar.update(1)

@@ -2,11 +2,15 @@
 
 ``make_train(config)`` returns ``(init, step)``: pure functions over a ``TrainState``.
 One ``step`` = collect ``num_envs`` episodes (``vmap`` over envs, ``scan`` over time, one
-skill per episode) -> drop episodes whose physics blew up -> SAGS rewards with the
+skill per episode) -> drop episodes whose physics blew up -> intrinsic rewards with the
 encoder as it was before this iteration -> insert into the replay buffer (and relabel
 it) -> ``q_updates`` policy updates (the learner of ``sags_brax.agents``: discrete soft-Q
 or SAC) -> encoder updates on the new episodes only. Python runs only the outer loop
 (``sags_brax.runner``).
+
+The skill prior, the reward and the encoder's objective are the method's
+(``sags_brax.methods``: SAGS's eq. 15 and J_L by default; DIAYN, METRA); "encoder" names
+whichever representation the method learns.
 """
 
 from __future__ import annotations
@@ -22,10 +26,9 @@ from sags_brax import envs
 from sags_brax.agents import make_learner
 from sags_brax.buffer import EpisodeBuffer
 from sags_brax.config import Config
-from sags_brax.encoder import encode, encoder_loss, make_encoder
-from sags_brax.networks import MLP, scaled_update
+from sags_brax.methods import make_method
+from sags_brax.networks import scaled_update
 from sags_brax.parallel import split
-from sags_brax.skills import log_q, sags_reward, sample_skills
 
 
 @struct.dataclass
@@ -41,7 +44,7 @@ class TrainState:
 
 class Networks(NamedTuple):
     learner: Any
-    encoder: MLP
+    method: Any  # sags_brax.methods: the skill prior, the encoder and its objective
 
 
 def make_env(config: Config):
@@ -56,14 +59,14 @@ def make_env(config: Config):
 
 def make_networks(config: Config, env) -> Networks:
     return Networks(learner=make_learner(config, env),
-                    encoder=make_encoder(config.skills, config.hidden_layers, config.hidden_size))
+                    method=make_method(config))
 
 
 def init_networks(nets: Networks, spec, key: jax.Array, hp=None):
     """``(learner state, encoder params, rest of the key)``: the networks as initialised
     from ``key`` (``TrainState`` init; the eval's untrained row)."""
     kq, ke, key = jax.random.split(key, 3)
-    enc_params = nets.encoder.init(ke, jnp.zeros((1, spec.feature_size)))
+    enc_params = nets.method.init(ke, spec.feature_size)
     return nets.learner.init(kq, hp), enc_params, key
 
 
@@ -91,11 +94,10 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
     env = env if env is not None else make_env(cfg)
     spec = env.spec
     nets = make_networks(cfg, env)
-    learner = nets.learner
-    n, E, T = cfg.skills, cfg.num_envs, cfg.episode_length
-    enc_tx = optax.adamw(cfg.encoder_lr, weight_decay=cfg.weight_decay)
-    enc_unit = optax.adamw(1.0, weight_decay=cfg.weight_decay)  # traced rate (sweeps)
-    latent_scale = cfg.latent_scale
+    learner, method = nets.learner, nets.method
+    E, T = cfg.num_envs, cfg.episode_length
+    enc_tx = method.optimizer(cfg.encoder_lr, cfg.weight_decay)
+    enc_unit = method.optimizer(1.0, cfg.weight_decay)  # traced rate (sweeps)
     by_row = split(mesh)      # [E or B, ...] split over the mesh's devices (identity: none)
     by_col = split(mesh, 1)   # [updates, B, ...]
 
@@ -109,15 +111,15 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
     relabel_buffer = cfg.relabel and relabel_pass == "buffer"
     relabel_batch = cfg.relabel and relabel_pass == "batch"
 
-    def L(params, feat):
-        return encode(nets.encoder, params, feat, latent_scale)
+    L = method.represent
 
     def rewards(enc_params, feat, a, c, scale):
-        """Eq. 15 along episodes: features ``[..., T + 1, F]``, a/c ``[..., n]`` -> rewards
-        ``[..., T]`` and the latents ``[..., T + 1, n]`` they came from."""
+        """The method's reward (SAGS: eq. 15) along episodes: features ``[..., T + 1, F]``,
+        a/c ``[..., n]`` -> rewards ``[..., T]`` and the latents ``[..., T + 1, n]`` they
+        came from."""
         lat = L(enc_params, feat)
-        r = sags_reward(a[..., None, :], c[..., None, :], lat[..., :-1, :], lat[..., 1:, :],
-                        scale, cfg.sigmoid_floor)
+        r = method.reward(lat[..., :-1, :], lat[..., 1:, :], a[..., None, :], c[..., None, :],
+                          scale)
         return r, lat
 
     def init(key: jax.Array, hp=None) -> TrainState:
@@ -125,14 +127,14 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         return TrainState(
             agent=agent, enc_params=enc_params, enc_opt=enc_tx.init(enc_params),
             buffer=EpisodeBuffer.create(cfg.buffer_episodes, T, env.observation_size,
-                                        spec.feature_size, n, learner.action_shape,
+                                        spec.feature_size, cfg.skills, learner.action_shape,
                                         learner.action_dtype),
             key=key, iteration=jnp.zeros((), jnp.int32),
             bad_episodes=jnp.zeros((), jnp.int32))
 
     def collect(policy, key, alpha):
         k_reset, k_skill, k_act = jax.random.split(key, 3)
-        a, c = sample_skills(k_skill, E, n, cfg.attention)
+        a, c = method.sample(k_skill, E)
         w = a * c
         state0 = by_row(jax.vmap(env.reset)(jax.random.split(k_reset, E)))
 
@@ -155,11 +157,11 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         lam = cfg.lambda_l_value if hp is None else hp["lambda_l"]
 
         def loss_fn(p):
-            return encoder_loss(L(p, f1), L(p, f), a, c, lam, cfg.sigmoid_floor, cfg.l2_penalty)
+            return method.loss(p, f, f1, a, c, lam)
 
-        loss, grads = jax.value_and_grad(loss_fn)(params)
+        (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
         upd, opt = scaled_update(enc_tx, enc_unit, hp, "encoder_lr", grads, opt, params)
-        return (optax.apply_updates(params, upd), opt), loss
+        return (optax.apply_updates(params, upd), opt), (loss, aux)
 
     def step(ts: TrainState, hp=None):
         key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
@@ -184,9 +186,9 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             idx, k = xs
             batch = by_row(buffer.gather(*idx))
             if relabel_batch:  # the same rewards as a buffer pass, for the sampled ones only
-                batch = batch._replace(reward=sags_reward(
-                    batch.a, batch.c, L(ts.enc_params, batch.feat),
-                    L(ts.enc_params, batch.next_feat), r_scale, cfg.sigmoid_floor))
+                batch = batch._replace(reward=method.reward(
+                    L(ts.enc_params, batch.feat), L(ts.enc_params, batch.next_feat),
+                    batch.a, batch.c, r_scale))
             agent, m = learner.update(carry, batch, k, hp)
             return agent, m
 
@@ -204,7 +206,7 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         perms = jax.vmap(lambda k: jax.random.permutation(k, E * T)[
             : per_epoch * cfg.encoder_batch_size])(jax.random.split(k_enc, cfg.encoder_epochs))
         eidx = perms.reshape(-1, cfg.encoder_batch_size)
-        (enc_params, enc_opt), enc_loss = jax.lax.scan(
+        (enc_params, enc_opt), (enc_loss, enc_aux) = jax.lax.scan(
             lambda carry, b: enc_update(carry, b, hp), (ts.enc_params, ts.enc_opt),
             by_col((f[eidx], f1[eidx], aa[eidx], cc[eidx])))
 
@@ -212,7 +214,6 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         zero = jnp.float32(0)
         n_bad = jnp.sum(bad).astype(jnp.int32)
         metrics = {
-            "log_q": log_q(a, c, lat[:, -1] - lat[:, 0]).mean(),
             "reward": r.mean(),
             "reward_abs": jnp.abs(r).mean(),
             "entropy": entropy,
@@ -225,9 +226,14 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             "bad_episodes": n_bad.astype(jnp.float32),
             "all_bad": jnp.all(bad).astype(jnp.float32),
         }
+        score = method.score(a, c, lat[:, 0], lat[:, -1])  # eq. 13 (absent for METRA)
+        if score is not None:
+            metrics["log_q"] = score.mean()
         for k_, v in upd_metrics.items():
             if k_ not in ("q_loss", "q_mean"):
                 metrics[k_] = v.mean() if cfg.q_updates else zero
+        for k_, v in enc_aux.items():  # the method's own (METRA's dual, DIAYN's accuracy)
+            metrics[k_] = v.mean() if cfg.encoder_updates else zero
         new = TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt, buffer=buffer,
                          key=key, iteration=ts.iteration + 1,
                          bad_episodes=ts.bad_episodes + n_bad)

@@ -219,8 +219,13 @@ def _or(value, default):
     return default if value is None else value
 
 
-def skip_reason(spec, kind: str) -> str | None:
-    """Why figure ``kind`` cannot be drawn for an env of ``spec`` (None: it can)."""
+def skip_reason(spec, kind: str, method=None) -> str | None:
+    """Why figure ``kind`` cannot be drawn for an env of ``spec`` and ``method``
+    (``sags_brax.methods``; None: SAGS) (None: it can)."""
+    if method is not None and kind in ("planning", "waypoints") and not method.can_plan:
+        return f"{kind}: skipped, method {method.name} has no zero-shot planner"
+    if method is not None and kind == "interpolation" and method.name != "sags":
+        return f"{kind}: skipped, attention interpolation is SAGS's (method {method.name})"
     if kind == "latent_field" and spec.goal_dims != (0, 1):
         return (f"{kind}: skipped, {spec.name} with features {spec.feature!r} has no 2-D "
                 "position in its features")
@@ -230,8 +235,8 @@ def skip_reason(spec, kind: str) -> str | None:
     return None
 
 
-def _need_planning(spec, kind: str) -> None:
-    reason = skip_reason(spec, kind)
+def _need_planning(spec, kind: str, method=None) -> None:
+    reason = skip_reason(spec, kind, method)
     if reason is not None:
         raise InputError(reason)
 
@@ -324,7 +329,12 @@ def skill_paths(agent, path: str, skills=None, steps: int | None = None,
     on Amoeba); the legend is ``A * C``."""
     spec = agent.env.spec
     alpha = _or(alpha, spec.protocol.coverage_alpha)
-    w = default_skills(agent.skills) if skills is None else np.asarray(skills, np.float32)
+    if skills is not None:
+        w = np.asarray(skills, np.float32)
+    elif agent.method.name == "sags":
+        w = default_skills(agent.skills)
+    else:  # METRA's +-e_i, DIAYN's one-hots
+        w = agent.method.basis_skills(agent.skills)
     pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
                            jax.random.PRNGKey(seed))["pos"]
     fig = _figure(*SIZES["skill_paths"])
@@ -366,23 +376,35 @@ def random_skill_paths(agent, path: str, count: int | None = None,
     """Fig. 4: paths of ``count`` random skills (C uniform +-1, A ~ Exp(1) normalised;
     default count and ``alpha``: the protocol's, 64 and 0.01 on Amoeba), with their
     coverage (``spec.coverage``: the fraction of Amoeba's 20 x 20 cells, or the number of
-    cells visited in an unbounded env)."""
+    cells visited in an unbounded env). Other methods draw from their own prior."""
+    fig = _figure(*SIZES["random_skills"])
+    draw_random_skills(fig.subplots(), agent, count, steps, alpha, seed, attention)
+    return save(fig, path, formats, dpi)
+
+
+def draw_random_skills(ax, agent, count: int | None = None, steps: int | None = None,
+                       alpha: float | None = None, seed: int = 0, attention: str = "exp",
+                       title: str | None = None) -> dict:
+    """Fig. 4's paths on axes ``ax`` (``random_skill_paths``; the comparison figure puts
+    several agents side by side). Returns the coverage (``spec.coverage``)."""
     spec = agent.env.spec
     count = int(_or(count, spec.protocol.coverage_skills))
     alpha = _or(alpha, spec.protocol.coverage_alpha)
     k_z, k_run = jax.random.split(jax.random.PRNGKey(seed))
-    a, c = sample_skills(k_z, count, agent.skills, attention)
-    pos = batched.rollouts(agent, np.asarray(a * c), _steps(agent, steps), alpha,
-                           k_run)["pos"]
-    fig = _figure(*SIZES["random_skills"])
-    ax = fig.subplots()
+    if agent.method.name == "sags":
+        a, c = sample_skills(k_z, count, agent.skills, attention)
+        w = np.asarray(a * c)
+    else:
+        w = agent.sample_skills(k_z, count)
+    pos = batched.rollouts(agent, w, _steps(agent, steps), alpha, k_run)["pos"]
     _paths(ax, pos, _colors("hsv", count, 0.0, 0.95), lw=0.9, alpha=0.75, marker_end=False)
     cov = spec.coverage(pos)
     cov_text = (f"coverage {cov['coverage']:.2f}" if spec.bounds is not None else
                 f"{cov['coverage_cells']} cells of side {spec.protocol.cell:g}")
-    _frame(ax, spec, f"{count} random skills, n = {agent.skills} (alpha = {alpha:g}); "
-           f"{cov_text}", [pos])
-    return save(fig, path, formats, dpi)
+    head = f"{count} random skills, n = {agent.skills} (alpha = {alpha:g})" \
+        if title is None else title
+    _frame(ax, spec, f"{head}; {cov_text}", [pos])
+    return cov
 
 
 def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
@@ -394,7 +416,7 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
     radius), a fresh start for each, ``max_steps`` steps at ``alpha`` (defaults: the
     protocol's, 400 steps, alpha 0.01 and radius 0.05 on Amoeba)."""
     spec = agent.env.spec
-    _need_planning(spec, "planning")
+    _need_planning(spec, "planning", agent.method)
     proto = spec.protocol
     max_steps = int(_or(max_steps, proto.goal_steps))
     alpha, radius = _or(alpha, proto.plan_alpha), _or(radius, proto.radius)
@@ -429,7 +451,7 @@ def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
     ``default_waypoints``; numbered circles); the path is coloured by time. ``alpha`` and
     ``radius`` default to the protocol's (0.01 and 0.05 on Amoeba)."""
     spec = agent.env.spec
-    _need_planning(spec, "waypoints")
+    _need_planning(spec, "waypoints", agent.method)
     alpha = _or(alpha, spec.protocol.plan_alpha)
     radius = _or(radius, spec.protocol.radius)
     wp = default_waypoints(spec) if waypoints is None else spec.check_points(waypoints,
@@ -573,7 +595,7 @@ def paper_figures(agent, out_dir: str, metrics=None, kinds=FIGURE_KINDS, seed: i
                              f"{', '.join(FIGURE_KINDS)}")
         if (kind == "training_curves" and not metrics) or (kind == "interpolation" and n < 2):
             continue
-        reason = skip_reason(spec, kind)
+        reason = skip_reason(spec, kind, agent.method)
         if reason is not None:
             note(reason)
             continue

@@ -65,9 +65,12 @@ def test_train_help_documents_every_field(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     out = capsys.readouterr().out
-    for name, value in Config().to_dict().items():
-        if name != "version":
-            assert name in out and repr(value) in out
+    import dataclasses
+
+    for f in dataclasses.fields(Config):
+        if f.name != "version":  # fields left unset resolve by env / method: said in help
+            want = "unset" if f.default is None else repr(f.default)
+            assert f"  {f.name:<20} default {want}" in out
 
 
 def assert_one_line_error(code, err, *parts):

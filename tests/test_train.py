@@ -53,7 +53,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
     nets = make_networks(cfg, make_env(cfg))
 
     def r_with(params):
-        lat = encode(nets.encoder, params, b.feat, cfg.latent_scale)
+        lat = encode(nets.method.net, params, b.feat, cfg.latent_scale)
         return sags_reward(b.a[:, None], b.c[:, None], lat[:, :-1], lat[:, 1:],
                            cfg.reward_scale, cfg.sigmoid_floor)
 

@@ -45,12 +45,13 @@ ENV_NAMES = tuple(sorted(_OWN)) + SUITE_NAMES
 # (about 0.24 of action noise per dimension: exploration kept, where -action_size let it
 # collapse while the rewards were still near 0), 64 episodes of 200 steps and 512 gradient
 # steps per iteration (one per 25 env steps; the updates bound the time on a CPU), the
-# encoder at 1/100 of the policy's learning rate (DESIGN.md; Amoeba's is 1/333), discount
-# 0.95, 200 iterations (2.6M env steps: about 30 minutes on 2 cores).
+# SAGS encoder at its default 3e-6, 1/100 of the policy's rate (DESIGN.md; Amoeba's is
+# 1/333; the other methods' at theirs), discount 0.95, 200 iterations (2.6M env steps:
+# about 30 minutes on 2 cores).
 SUITE_DEFAULTS = dict(num_envs=64, episode_length=200, hidden_layers=2, hidden_size=256,
                       lr=3e-4, discount=0.95, batch_size=256, q_updates=512,
                       buffer_size=1_000_000, alpha=0.1, alpha_mode="tuned", target_entropy=0.0,
-                      obs_norm=True, iterations=200, encoder_lr=3e-6, encoder_batch_size=256,
+                      obs_norm=True, iterations=200, encoder_batch_size=256,
                       random_start=True, checkpoint_every=20, keep_checkpoints=20,
                       weight_decay=0.0)
 TRAIN_DEFAULTS: dict[str, dict] = {"amoeba": {}, "planar": {}}

@@ -90,15 +90,12 @@ def plan_clips(agent, skills=None, random: int = 0, goal=None, waypoints=None,
     """
     import jax
 
-    from sags_brax.skills import sample_skills
-
     ws, goals, routes, radius = check_request(agent, skills, random, goal, waypoints, steps,
                                               alpha, start, radius, rule)
     key = jax.random.PRNGKey(seed)
     k_rand, key = jax.random.split(key)
     if random:
-        a, c = sample_skills(k_rand, int(random), agent.skills, agent.config.attention)
-        ws += [np.asarray(x, np.float64) for x in np.asarray(a * c)]
+        ws += [np.asarray(x, np.float64) for x in agent.sample_skills(k_rand, int(random))]
     after = max(1, int(round(default_fps(agent.env) / 2)))  # frames kept after arrival
     clips = []
     keys = jax.random.split(key, len(ws) + len(goals) + len(routes))

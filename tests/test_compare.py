@@ -1,0 +1,109 @@
+"""``sags-brax compare``: three methods trained and evaluated alike, end to end on a tiny
+budget; bad input writes nothing; a short run of each method beats its untrained agent."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import sags_brax
+import sags_brax.errors
+from sags_brax.cli import main
+
+TINY = ["--iterations", "2", "--skills", "2", "--set", "num_envs=8", "--set",
+        "episode_length=50", "--set", "buffer_size=800", "--set", "q_updates=10", "--set",
+        "batch_size=32", "--set", "encoder_batch_size=50"]
+
+
+def test_compare_end_to_end(tmp_path, capsys):
+    out, report = str(tmp_path / "runs"), str(tmp_path / "res" / "COMPARE.md")
+    code = main(["compare", "--env", "amoeba", "--seeds", "1", "--out", out, "--report",
+                 report, "--quiet", "--note", "a tiny budget", *TINY])
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"sags", "diayn", "metra"}
+    assert all(s["runs"] == 1 for s in summary.values())
+    store = json.load(open(tmp_path / "res" / "compare.json"))
+    r = store["amoeba"]
+    assert r["env_steps"] == 2 * 8 * 50 and r["seeds"] == 1
+    for m in ("sags", "diayn", "metra"):
+        res = r["methods"][m]
+        assert res["config"]["method"] == m and res["config"]["iterations"] == 2
+        assert res["chance"]["untrained"]["coverage"] >= 0
+        run = res["runs"][0]
+        agent = sags_brax.load(os.path.join(out, "amoeba", m, run["member"]))
+        assert agent.method.name == m
+        assert run["goal_rule"] == ("best_of_k" if m == "diayn" else "planner")
+    # DIAYN has no planner: reach refuses, best_skill keeps the skill ending nearest
+    diayn = sags_brax.load(r["methods"]["diayn"]["runs"][0]["run_dir"])
+    with pytest.raises(sags_brax.errors.InputError, match="method diayn has no zero-shot"):
+        diayn.reach([0.5, 0.5])
+    w, rec = diayn.best_skill([0.5, 0.5], steps=20)
+    ends = [diayn.rollout(e, steps=20, alpha=0.0)["pos"][-1] for e in np.eye(2)]
+    dist = [np.linalg.norm(e - [0.5, 0.5]) for e in ends]
+    assert rec["pos"].shape == (21, 2) and w.tolist() == np.eye(2)[np.argmin(dist)].tolist()
+    assert r["methods"]["diayn"]["runs"][0]["waypoint_done"] is None
+    assert r["methods"]["metra"]["runs"][0]["log_q"] is None
+    md = open(report).read()
+    for row in ("| SAGS |", "| DIAYN |", "| METRA |", "*random actions*", "*DIAYN untrained*",
+                "best of K", "![random-skill paths, amoeba](figures/compare_amoeba.png)",
+                "Note (SAGS, DIAYN, METRA): a tiny budget"):
+        assert row in md
+    assert os.path.getsize(tmp_path / "res" / "figures" / "compare_amoeba.png") > 5000
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--methods", "sags,dads"], "unknown methods dads; allowed: sags, diayn, metra"),
+    (["--seeds", "0"], "--seeds 0 is out of range"),
+    (["--set", "method=diayn"], "compare varies the method"),
+    (["--env", "pong"], "env: unknown env 'pong'"),
+    (["--report", "{tmp}/table.txt"], "must name a Markdown file"),
+])
+def test_compare_bad_input_writes_nothing(tmp_path, capsys, argv, message):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = str(tmp_path / "runs")
+    code = main(["compare", "--out", out, "--report", str(tmp_path / "r" / "C.md"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not os.path.exists(out) and not os.path.exists(tmp_path / "r")
+
+
+def test_train_method_flag_and_resume_refusal(tmp_path, capsys):
+    code = main(["train", "--method", "dads", "--out", str(tmp_path / "x")])
+    assert code == 2 and "method: 'dads' is not allowed" in capsys.readouterr().err
+    code = main(["train", "--resume", str(tmp_path), "--method", "metra"])
+    assert code == 2 and "--method cannot be used with --resume" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["sags", "diayn", "metra"])
+def test_short_run_beats_untrained_on_coverage(method):
+    """20 iterations of the Amoeba defaults (8 skills): coverage of 64 random skills from
+    the method's prior above the same eval of the agent at initialisation."""
+    cfg = sags_brax.Config(method=method, iterations=20, seed=3)
+    agent = sags_brax.train(cfg, progress=False, evaluate_at_end=False)
+    ev = sags_brax.evaluate(agent, seed=7)
+    assert ev["coverage"] > ev["untrained"]["coverage"] + 0.05, (ev["coverage"],
+                                                                 ev["untrained"]["coverage"])
+
+
+def test_report_merges_methods_of_one_budget(tmp_path):
+    from sags_brax.compare import write_report
+
+    def result(method, env_steps):
+        summary = {"runs": 1, "diverged": 0, "coverage": 0.5, "coverage_std": 0.0}
+        return {"env": "amoeba", "seeds": 1, "eval_seed": 0, "env_steps": env_steps,
+                "bounded": True, "methods": {method: {
+                    "runs": [{"member": "seed0", "coverage": 0.5}], "summary": summary,
+                    "train_wall_s": 1.0, "chance": None, "note": None}}}
+
+    report = str(tmp_path / "C.md")
+    write_report(result("sags", 10), report)
+    write_report(result("metra", 10), report)  # the same budget: joins
+    store = tmp_path / "compare.json"
+    assert set(json.load(open(store))["amoeba"]["methods"]) == {"sags", "metra"}
+    write_report(result("diayn", 20), report)  # another budget: replaces
+    assert set(json.load(open(store))["amoeba"]["methods"]) == {"diayn"}
+    md = open(report).read()
+    assert "| DIAYN | 0.50 |" in md and "| SAGS |" not in md and "1 seed per method" in md
