@@ -36,7 +36,6 @@ import jax
 import numpy as np
 
 from sags_brax.envs.spec import EvalProtocol
-from sags_brax.skills import sample_skills
 
 __all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
 
@@ -80,7 +79,6 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
-    n = cfg.skills
     key = jax.random.PRNGKey(seed)
     k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
     plan = spec.can_plan and p.goals > 0
@@ -107,11 +105,8 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
 
     res_goals = goals_and_tours(False)
     method = agent.method
-    if method.name == "sags":  # Fig. 4's prior: A ~ Exp(1) whatever the training attention
-        a, c = sample_skills(k_cov_z, p.coverage_skills, n, "exp")
-        w_cov = a * c
-    else:
-        w_cov = agent.sample_skills(k_cov_z, p.coverage_skills)
+    a, c = method.sample(k_cov_z, p.coverage_skills, "exp")  # SAGS: Fig. 4's A ~ Exp(1)
+    w_cov = a * c
     cov = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov)
     a2, c2 = method.sample(k_lq_z, p.log_q_episodes)
     lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)

@@ -50,7 +50,6 @@ from matplotlib.patches import Circle, Rectangle
 
 from sags_brax import batched
 from sags_brax.errors import InputError
-from sags_brax.skills import sample_skills
 
 FORMATS = ("png", "pdf")
 DPI = 100
@@ -391,11 +390,8 @@ def draw_random_skills(ax, agent, count: int | None = None, steps: int | None = 
     count = int(_or(count, spec.protocol.coverage_skills))
     alpha = _or(alpha, spec.protocol.coverage_alpha)
     k_z, k_run = jax.random.split(jax.random.PRNGKey(seed))
-    if agent.method.name == "sags":
-        a, c = sample_skills(k_z, count, agent.skills, attention)
-        w = np.asarray(a * c)
-    else:
-        w = agent.sample_skills(k_z, count)
+    a, c = agent.method.sample(k_z, count, attention)  # attention: SAGS's sampler
+    w = np.asarray(a * c)
     pos = batched.rollouts(agent, w, _steps(agent, steps), alpha, k_run)["pos"]
     _paths(ax, pos, _colors("hsv", count, 0.0, 0.95), lw=0.9, alpha=0.75, marker_end=False)
     cov = spec.coverage(pos)

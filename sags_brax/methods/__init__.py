@@ -8,7 +8,8 @@ signs; DIAYN's one-hot ``a`` with ``c = 1``; METRA's ``|z|`` and ``sign(z)``.
 
 A method, built by ``make_method(config)``, offers:
 
-- ``sample(key, batch) -> (a, c)``: skills from its prior, each ``[batch, n]``;
+- ``sample(key, batch, attention=None) -> (a, c)``: skills from its prior, each
+  ``[batch, n]`` (``attention`` is SAGS's sampler, ignored by the others);
 - ``init(key, feature_size) -> params`` and ``represent(params, feat) -> [..., n]``: the
   representation on the env's features (SAGS's encoder ``L``, DIAYN's discriminator
   logits, METRA's ``phi``); ``represent`` is what planning and the latent figures read;

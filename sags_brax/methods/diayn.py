@@ -23,7 +23,7 @@ class DIAYN(Method):
     name = "diayn"
     can_plan = False
 
-    def sample(self, key, batch: int):
+    def sample(self, key, batch: int, attention: str | None = None):  # attention: SAGS's
         z = jax.random.randint(key, (batch,), 0, self.n)
         a = jax.nn.one_hot(z, self.n)
         return a, jnp.ones_like(a)

@@ -53,7 +53,7 @@ class METRA(Method):
 
         return optax.adamw(lr, weight_decay=weight_decay, mask=decayed)
 
-    def sample(self, key, batch: int):
+    def sample(self, key, batch: int, attention: str | None = None):  # attention: SAGS's
         z = unit(jax.random.normal(key, (batch, self.n)))
         return jnp.abs(z), jnp.where(z < 0, -1.0, 1.0)
 
@@ -71,9 +71,6 @@ class METRA(Method):
         dual = params["log_lambda"] * jax.lax.stop_gradient(jnp.mean(pen))
         aux = {"dual_lambda": lam, "constraint_violation": jnp.mean(pen < 0)}
         return -jnp.mean(objective) + dual, aux
-
-    def score(self, a, c, out_0, out_t):
-        return None
 
     def plan(self, target, now, rule: str):
         return unit(target - now)

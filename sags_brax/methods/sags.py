@@ -13,8 +13,10 @@ from sags_brax.skills import log_q, sags_reward, sample_skills
 class SAGS(Method):
     name = "sags"
 
-    def sample(self, key, batch: int):
-        return sample_skills(key, batch, self.n, self.config.attention)
+    def sample(self, key, batch: int, attention: str | None = None):
+        """``(A, C)`` with ``A`` by ``attention`` (default ``config.attention``; Fig. 4 and
+        the eval's coverage draw ``exp`` whatever the training used)."""
+        return sample_skills(key, batch, self.n, attention or self.config.attention)
 
     def represent(self, params, feat):
         """``L(s) = latent_scale * MLP(features(s))``."""
