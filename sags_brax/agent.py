@@ -140,9 +140,14 @@ def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
 
     env = env if env is not None else make_env(config)
     nets = make_networks(config, env)
-    state, enc_params, _ = init_networks(
-        nets, env.spec, jax.random.PRNGKey(config.seed if seed is None else seed))
-    return Agent(config, nets.learner.policy_params(state), enc_params, env)
+
+    @jax.jit  # one cached program (as training's init), not dozens of eager ops
+    def init(key):
+        state, enc_params, _ = init_networks(nets, env.spec, key)
+        return nets.learner.policy_params(state), enc_params
+
+    policy_params, enc_params = init(jax.random.PRNGKey(config.seed if seed is None else seed))
+    return Agent(config, policy_params, enc_params, env)
 
 
 def check_run_args(steps=None, alpha=None, radius=None) -> None:

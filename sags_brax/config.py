@@ -26,11 +26,19 @@ SWEEPABLE = ("lr", "encoder_lr", "alpha", "lambda_l", "reward_scale")
 # iterations put only 6 of 8 seeds at the bar.
 MEASURED_ITERATIONS = {("amoeba", 8): 50}
 DEFAULT_ITERATIONS = 250
+# Where stopping when done is on by default (sags_brax.stopping; docs/scale.md, "Stopping
+# when done": measured over training seeds on other goals). Elsewhere it is off.
+MEASURED_STOP_EVERY = {("amoeba", 8, "sags"): 5}
 
 
 def default_iterations(env: str, skills: int) -> int:
     """The iterations an unset ``Config.iterations`` resolves to."""
     return MEASURED_ITERATIONS.get((env, skills), DEFAULT_ITERATIONS)
+
+
+def default_stop_every(env: str, skills: int, method: str) -> int:
+    """What an unset ``Config.stop_every`` resolves to (0: no stopping rule)."""
+    return MEASURED_STOP_EVERY.get((env, skills, method), 0)
 
 
 def method_defaults(method: str) -> dict:
@@ -74,6 +82,12 @@ class Config:
                                 "unset: the schedule measured for the env and skill count "
                                 "(50 for Amoeba at 8 skills, else 250; "
                                 "config.default_iterations)", lo=1, hi=10**7, kind=int)
+    stop_every: int | None = _f(None, "every this many iterations (from the env's first "
+                                "check on: 30 for Amoeba) evaluate on validation goals and "
+                                "stop once the env's rule holds (its quality bar with a "
+                                "margin; sags_brax.stopping), iterations being the ceiling; "
+                                "0: run every iteration; unset: 5 for Amoeba at 8 skills "
+                                "with sags, else 0", lo=0, hi=10**7, kind=int)
     num_envs: int = _f(32, "parallel episodes per iteration", lo=1, hi=65536)
     episode_length: int = _f(200, "steps per episode", lo=1, hi=100000)
     # --- skills and reward (eq. 15) ---
@@ -138,6 +152,9 @@ class Config:
             _check_field(f, getattr(self, f.name))
         if self.iterations is None:  # resolved once: to_dict() and run dirs hold the number
             object.__setattr__(self, "iterations", default_iterations(self.env, self.skills))
+        if self.stop_every is None:
+            object.__setattr__(self, "stop_every",
+                               default_stop_every(self.env, self.skills, self.method))
         for k, v in method_defaults(self.method).items():  # likewise, by the method
             if getattr(self, k) is None:
                 object.__setattr__(self, k, v)
@@ -146,6 +163,12 @@ class Config:
         if self.env not in envs.ENV_NAMES:
             raise ConfigError(f"env: unknown env {self.env!r}; allowed: "
                               f"{', '.join(envs.ENV_NAMES)}")
+        if self.stop_every:
+            from sags_brax.stopping import RULES
+
+            if self.env not in RULES:
+                raise ConfigError(f"stop_every: env {self.env!r} has no stopping rule; "
+                                  f"allowed: {', '.join(RULES)} (or stop_every=0)")
         kinds = envs.feature_kinds(self.env)
         if self.encoder_features is not None and self.encoder_features not in kinds:
             raise ConfigError(f"encoder_features: {self.encoder_features!r} is not a feature "
@@ -214,8 +237,8 @@ class Config:
         except ValueError as e:
             raise ConfigError(f"env: {e}") from None
         plain = Config().to_dict()
-        for k in ("iterations", *method_defaults("sags")):  # unset: resolved for this
-            plain.pop(k)                                    # env, skill count and method
+        for k in ("iterations", "stop_every", *method_defaults("sags")):  # unset: resolved
+            plain.pop(k)                                    # for this env, skills, method
         return from_dict({**plain, **base, "env": env, **changes})
 
     # --- (de)serialisation ---
@@ -224,12 +247,16 @@ class Config:
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes``. A change of ``method`` also re-resolves the fields that
-        still hold the old method's defaults (``methods.METHOD_DEFAULTS``)."""
+        still hold the old method's defaults (``methods.METHOD_DEFAULTS``, and
+        ``stop_every``)."""
         d = self.to_dict()
         if changes.get("method", self.method) != self.method:
             for k, v in method_defaults(self.method).items():
                 if k not in changes and d[k] == v:
                     d[k] = None
+            if "stop_every" not in changes and d["stop_every"] == default_stop_every(
+                    self.env, self.skills, self.method):
+                d["stop_every"] = None
         return from_dict({**d, **changes})
 
     @staticmethod

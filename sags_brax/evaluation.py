@@ -23,7 +23,7 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
   skill is rolled out for ``goal_steps`` steps and the one ending nearest the goal kept,
   an open-loop choice that sees the outcome; no waypoint tours).
 - ``waypoint_done``: fraction of waypoint tours (``tour_waypoints`` random waypoints each)
-  completed (``None`` when ``tours`` is 0).
+  completed (``None`` when ``tours`` is 0 or with ``evaluate(..., tours=False)``).
 - ``random_policy`` and ``untrained`` (with ``chance=True``): the same numbers for
   uniformly random actions and for the agent at initialisation, the chance levels.
 """
@@ -68,9 +68,10 @@ def _spread(spec, pos: np.ndarray) -> dict:
 
 
 def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
-             chance: bool = True) -> dict:
+             chance: bool = True, tours: bool = True) -> dict:
     """Run every metric of the protocol (default the env's) on ``agent``; returns a
-    JSON-ready dict (keys in the module doc).
+    JSON-ready dict (keys in the module doc). ``chance=False`` skips the random-policy and
+    untrained rows, ``tours=False`` the waypoint tours (``waypoint_done`` is then None).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
     second seed's agent (and the untrained row) is evaluated without compiling again."""
@@ -79,8 +80,8 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
-    key = jax.random.PRNGKey(seed)
-    k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
+    d = batched.kernels(agent).draws(jax.random.PRNGKey(seed), p)
+    k_plan, k_cov, k_lq, k_tour_run = d["k_plan"], d["k_cov"], d["k_lq"], d["k_tour_run"]
     plan = spec.can_plan and p.goals > 0
     out: dict = {}
 
@@ -88,7 +89,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         if not plan:
             return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
                     "waypoint_done": None, "goal_rule": None}
-        goals = np.asarray(spec.sample_goals(k_goal, (p.goals, 1)))
+        goals = np.asarray(d["goals"])
         if not random and not agent.method.can_plan:
             return best_of_k(agent, goals[:, 0], p, k_plan)
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
@@ -96,19 +97,19 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
         res["goal_rule"] = "planner"
-        if p.tours > 0:
-            tours = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
-            _, t_reached = batched.plans(agent, tours, p.tour_steps, p.plan_alpha, p.radius,
+        if p.tours > 0 and tours:
+            tour_goals = np.asarray(d["tours"])
+            _, t_reached = batched.plans(agent, tour_goals, p.tour_steps, p.plan_alpha, p.radius,
                                          p.rule, k_tour_run, random=random)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
         return res
 
     res_goals = goals_and_tours(False)
     method = agent.method
-    a, c = method.sample(k_cov_z, p.coverage_skills, "exp")  # SAGS: Fig. 4's A ~ Exp(1)
+    a, c = d["cov_skills"]  # SAGS: Fig. 4's A ~ Exp(1)
     w_cov = a * c
     cov = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov)
-    a2, c2 = method.sample(k_lq_z, p.log_q_episodes)
+    a2, c2 = d["lq_skills"]
     lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
     score = method.score(a2, c2, lat[:, 0], lat[:, 1])
@@ -145,10 +146,11 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
 
 def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
     """The eval of the agent as initialised for its config's seed (same kernels)."""
-    from sags_brax.agent import untrained
+    from sags_brax import batched
+    from sags_brax.agent import Agent
 
-    fresh = untrained(agent.config, agent.env)
-    res = evaluate(fresh, seed, protocol, chance=False)
+    pp, ep = batched.kernels(agent).init(jax.random.PRNGKey(agent.config.seed))
+    res = evaluate(Agent(agent.config, pp, ep, agent.env), seed, protocol, chance=False)
     for k in ("seed", "env", "features", "method", "protocol"):
         res.pop(k)
     return res

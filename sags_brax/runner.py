@@ -24,6 +24,7 @@ from sags_brax import checkpoint, parallel
 from sags_brax.agents import make_learner
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
+from sags_brax.stopping import checks_at
 from sags_brax.train import make_env, make_train
 
 # A latent step larger than this (in scaled latent units) counts as an explosion: healthy
@@ -271,14 +272,24 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         bar = None if not main else tqdm(total=config.iterations, initial=start_iter,
                                          unit="it", file=sys.stderr, dynamic_ncols=True,
                                          desc=desc)
+    # Stopping when done (sags_brax.stopping): single runs in one process only; a sweep's
+    # members and a multi-process run go to their iterations.
+    stop_every = config.stop_every if not batched and jax.process_count() == 1 else 0
+    stopped_at = None
     t0 = time.time()
     t_last = t0
     try:
         for it in range(start_iter + 1, config.iterations + 1):
             state, m = run_step(state)
             m = parallel.to_host(m)
+            if checks_at(config.env, it, stop_every) and it < config.iterations:
+                val = _validate(config, env, learner, state, mesh)
+                m.update({f"val_{k}": v for k, v in val.items() if k != "passed"})
+                if val["passed"]:
+                    stopped_at = it
             now = time.time()
-            due = it % config.checkpoint_every == 0 or it == config.iterations
+            due = it % config.checkpoint_every == 0 or it == config.iterations \
+                or stopped_at == it
             host = parallel.to_host(state) if due and mesh is not None else state
             shown = []
             for k, mem in enumerate(members):
@@ -309,12 +320,18 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                                 refresh=False)
                 bar.update(1)
             t_last = now
+            if stopped_at is not None:
+                break
     finally:
         if bar is not None:
             bar.close()
         for mem in members:
             if mem.writer is not None:
                 mem.writer.close()
+    if stopped_at is not None and main and progress:
+        print(f"stopped at iteration {stopped_at} of {config.iterations}: the {config.env} "
+              f"stopping rule is met on validation goals (checked every "
+              f"{config.stop_every}; sags_brax.stopping)", file=sys.stderr)
 
     agents = []
     state = parallel.to_host(state) if mesh is not None else state
@@ -324,23 +341,34 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         agent = Agent(cfg, learner.policy_params(ms.agent), ms.enc_params, env)
         agent.metrics, agent.eval, agent.error = mem.log, None, mem.error
         train_wall = mem.log[-1]["wall_time"] if mem.log else 0.0
+        done = mem.log[-1]["iteration"] if mem.log else start_iter
         if evaluate_at_end and not mem.error and main:
             ev = evaluate(agent, seed=cfg.seed + 1000 if eval_seed is None else eval_seed)
-            ev.update(env_steps=cfg.iterations * steps_per_iter, train_wall_time=train_wall,
-                      iterations=cfg.iterations)
+            ev.update(env_steps=done * steps_per_iter, train_wall_time=train_wall,
+                      iterations=done, stopped_early=stopped_at is not None)
             agent.eval = ev
             if mem.write:
                 checkpoint.atomic_write(os.path.join(mem.out, "eval.json"),
                                         json.dumps(ev, indent=2).encode())
         if progress and not batched and main:
-            _print_summary(agent, cfg, steps_per_iter, train_wall, int(ms.bad_episodes))
+            _print_summary(agent, done, steps_per_iter, train_wall, int(ms.bad_episodes))
         agents.append(agent)
     return agents
 
 
-def _print_summary(agent, config: Config, steps_per_iter: int, train_wall: float,
+def _validate(config: Config, env, learner, state, mesh) -> dict:
+    """The stopping rule's validation eval of the state's agent (``stopping.validate``)."""
+    from sags_brax.agent import Agent
+    from sags_brax.stopping import validate
+
+    params = (learner.policy_params(state.agent), state.enc_params)
+    pp, ep = params if mesh is None else parallel.to_host(params)
+    return validate(Agent(config, pp, ep, env))
+
+
+def _print_summary(agent, iterations: int, steps_per_iter: int, train_wall: float,
                    bad: int) -> None:
-    summary = f"done: {config.iterations} iterations, {config.iterations * steps_per_iter:,} "\
+    summary = f"done: {iterations} iterations, {iterations * steps_per_iter:,} "\
               f"env steps in {train_wall:.1f} s"
     if bad:
         summary += f"; {bad} episodes dropped for a physics blow-up"

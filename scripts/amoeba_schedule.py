@@ -11,6 +11,11 @@ iterations, then evaluates each seed at each checkpoint on eval seed ``--eval-se
 the mean and worst of goal_hit, goal_end, goal_steps, coverage and waypoints, and how
 many seeds meet the bar (issue #11: hit >= 0.98, end >= 0.95, steps <= 40, coverage
 >= 0.75).
+
+It also runs the in-run stopping rule's validation eval (``sags_brax.stopping``, eval
+seed = training seed + 2000) at each checkpoint and prints, per seed, where the rule
+(``stop_every = --every``) would have stopped the run and whether the run met the bar on
+the other goals there.
 """
 
 from __future__ import annotations
@@ -21,12 +26,14 @@ import os
 
 import numpy as np
 
-BAR = {"goal_hit": (">=", 0.98), "goal_end": (">=", 0.95), "goal_steps": ("<=", 40.0),
-       "coverage": (">=", 0.75)}
+from sags_brax.stopping import BARS
+from sags_brax.stopping import meets as meets_bar
+
+BAR = BARS["amoeba"]
 
 
 def meets(ev: dict) -> bool:
-    return all(ev[k] >= v if op == ">=" else ev[k] <= v for k, (op, v) in BAR.items())
+    return meets_bar(ev, BAR)
 
 
 def main() -> None:
@@ -55,15 +62,27 @@ def main() -> None:
     devices = max(d for d in range(1, jax.device_count() + 1) if args.seeds % d == 0)
     names, agents = sags_brax.sweep(cfg, args.out, seeds=args.seeds, force=True,
                                     evaluate_at_end=False, devices=devices)
+    from sags_brax.stopping import checks_at, validate
+
     rows: dict[int, list[dict]] = {}
+    stops = []
     for name in names:
         run = os.path.join(args.out, name)
         mcfg = sags_brax.load(run).config
-        for ck in list_checkpoints(run):
+        stop = None
+        for ck in sorted(list_checkpoints(run),
+                         key=lambda c: int(c.rsplit("_", 1)[1].split(".")[0])):
             it = int(ck.rsplit("_", 1)[1].split(".")[0])
             pp, ep = restore_params(ck, mcfg)
-            ev = sags_brax.evaluate(Agent(mcfg, pp, ep), seed=args.eval_seed, chance=False)
+            ag = Agent(mcfg, pp, ep)
+            ev = sags_brax.evaluate(ag, seed=args.eval_seed, chance=False)
+            val = validate(ag)
+            ev["validation"] = val
             rows.setdefault(it, []).append(ev)
+            if stop is None and ((checks_at("amoeba", it, args.every) and val["passed"])
+                                 or it == args.iterations):
+                stop = (it, ev)
+        stops.append((name, *stop))
     keys = ("goal_hit", "goal_end", "goal_steps", "coverage", "waypoint_done")
     print(f"{args.seeds} seeds from {args.seed}, {args.skills} skills, eval seed "
           f"{args.eval_seed}; mean (worst) per iteration count")
@@ -78,8 +97,21 @@ def main() -> None:
             worst = v.max() if k == "goal_steps" else v.min()
             cells.append(f"{v.mean():.3g} ({worst:.3g})")
         ok = sum(meets(e) for e in evs)
-        table[it] = {"bar": ok, **{k: [e[k] for e in evs] for k in keys}}
+        table[it] = {"bar": ok, **{k: [e[k] for e in evs] for k in keys},
+                     "validation": [e["validation"] for e in evs]}
         print(f"| {it} | " + " | ".join(cells) + f" | {ok}/{len(evs)} |")
+    print(f"\nthe stopping rule (checked every {args.every} iterations, ceiling "
+          f"{args.iterations}): where each seed stops, and its eval on eval seed "
+          f"{args.eval_seed} there")
+    print("| seed | stops at | goal_hit | goal_end | goal_steps | coverage | at the bar |")
+    print("|---|---|---|---|---|---|---|")
+    for name, it, ev in stops:
+        print(f"| {name} | {it} | {ev['goal_hit']:.3g} | {ev['goal_end']:.3g} | "
+              f"{ev['goal_steps']:.3g} | {ev['coverage']:.3g} | {'yes' if meets(ev) else 'no'} |")
+    its = [s[1] for s in stops]
+    print(f"mean stop {np.mean(its):.1f} iterations (min {min(its)}, max {max(its)}); "
+          f"{sum(meets(s[2]) for s in stops)}/{len(stops)} at the bar where they stop")
+    table["stops"] = {name: {"iteration": it, "bar": meets(ev)} for name, it, ev in stops}
     with open(os.path.join(args.out, "schedule.json"), "w") as fh:
         json.dump(table, fh, indent=1)
 

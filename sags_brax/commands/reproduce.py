@@ -212,6 +212,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
     if iterations is not None:
         fields["iterations"] = iterations
     fields.setdefault("iterations", REPRODUCE_ITERATIONS)
+    fields.setdefault("stop_every", 0)  # and all of them: no stopping when done
     base = Config.for_env(env, **{k: v for k, v in fields.items() if k != "env"})
     fig_dir = os.path.join(out, "figures")
     res = {"argv": argv, "seeds": list(seeds), "skills": list(skills), "config": base.to_dict(),

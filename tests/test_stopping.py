@@ -1,0 +1,98 @@
+"""Stopping when done (issue #11): the config field, the bar, and the runner's stop."""
+
+import json
+import os
+
+import pytest
+from conftest import tiny_config
+
+import sags_brax
+from sags_brax import checkpoint, stopping
+from sags_brax.config import Config, ConfigError, from_dict
+
+
+def test_stop_every_resolves_where_it_was_measured():
+    assert Config().stop_every == 5                        # Amoeba, 8 skills, sags
+    assert Config(skills=2).stop_every == 0
+    assert Config.for_env("planar").stop_every == 0
+    assert Config(stop_every=0).stop_every == 0
+    assert Config().replace(method="metra").stop_every == 0   # re-resolved with the method
+    assert Config(stop_every=3).replace(method="metra").stop_every == 3  # set: kept
+    old = Config().to_dict()
+    old.pop("stop_every")                                   # a run dir from before the field
+    assert from_dict(old).stop_every == 5
+    with pytest.raises(ConfigError, match=r"stop_every: env 'planar' has no stopping rule; "
+                                          r"allowed: amoeba"):
+        Config.for_env("planar", stop_every=5)
+    with pytest.raises(ConfigError, match="stop_every"):
+        Config(stop_every=-1)
+
+
+def test_meets_the_bar_by_hand():
+    bar = stopping.BARS["amoeba"]
+    ok = {"goal_hit": 0.98, "goal_end": 0.95, "goal_steps": 40.0, "coverage": 0.75}
+    assert stopping.meets(ok, bar)                          # every bound is inclusive
+    for k, v in (("goal_hit", 0.97), ("goal_end", 0.94), ("goal_steps", 40.1),
+                 ("coverage", 0.7499)):
+        assert not stopping.meets({**ok, k: v}, bar), k
+    assert not stopping.meets({**ok, "goal_hit": None}, bar)
+    assert not stopping.meets({k: v for k, v in ok.items() if k != "coverage"}, bar)
+
+
+def test_the_rule_is_the_bar_with_a_margin():
+    for env, bar in stopping.BARS.items():
+        rule = stopping.RULES[env]
+        assert set(rule) == set(bar)
+        for k, (op, v) in bar.items():
+            assert rule[k][0] == op and (rule[k][1] >= v if op == ">=" else rule[k][1] <= v)
+
+
+def test_run_stops_at_the_first_passing_check(tmp_path, monkeypatch):
+    calls = []
+
+    def fake(agent):  # the bar passes at the second check
+        calls.append(agent.config.seed)
+        return {"goal_hit": 1.0, "goal_end": 1.0, "goal_steps": 30.0, "coverage": 0.8,
+                "passed": len(calls) >= 2}
+
+    monkeypatch.setattr(stopping, "validate", fake)
+    out = str(tmp_path / "run")
+    cfg = tiny_config(iterations=45, stop_every=2, checkpoint_every=100)
+    agent = sags_brax.train(cfg, out, progress=False)
+    assert len(calls) == 2                                  # at 30 (the first) and 32
+    assert [r["iteration"] for r in agent.metrics] == list(range(1, 33))
+    checked = [r["iteration"] for r in agent.metrics if "val_goal_hit" in r]
+    assert checked == [30, 32]
+    # the stopping iteration is checkpointed and evaluated; the ceiling stays in the config
+    assert os.path.basename(checkpoint.latest_checkpoint(out)) == "ckpt_00000032.msgpack"
+    with open(os.path.join(out, "eval.json")) as fh:
+        ev = json.load(fh)
+    assert ev["iterations"] == 32 and ev["stopped_early"] is True
+    assert ev["env_steps"] == 32 * cfg.num_envs * cfg.episode_length
+    assert sags_brax.load(out).config.iterations == 45
+
+
+def test_checks_start_at_the_first_check():
+    first = stopping.FIRST_CHECK["amoeba"]
+    assert [i for i in range(1, 51) if stopping.checks_at("amoeba", i, 5)] == \
+        list(range(first, 51, 5)) and first % 5 == 0
+    assert not any(stopping.checks_at("amoeba", i, 0) for i in range(1, 51))
+
+
+def test_sweep_members_run_every_iteration(tmp_path, monkeypatch):
+    monkeypatch.setattr(stopping, "validate", lambda agent: pytest.fail("no check in sweeps"))
+    names, agents = sags_brax.sweep(tiny_config(iterations=3, stop_every=1), str(tmp_path / "s"),
+                                    seeds=2, progress=False, evaluate_at_end=False)
+    assert all(len(a.metrics) == 3 and a.config.stop_every == 0 for a in agents)
+
+
+def test_real_validation_runs_on_a_trained_agent(tmp_path):
+    """The check itself on a (barely trained) agent: metrics logged, bar not met, the run
+    goes to its ceiling."""
+    first = stopping.FIRST_CHECK["amoeba"]
+    cfg = tiny_config(iterations=first + 1, stop_every=first)
+    agent = sags_brax.train(cfg, None, progress=False, evaluate_at_end=False)
+    assert [r["iteration"] for r in agent.metrics] == list(range(1, first + 2))
+    val = agent.metrics[first - 1]
+    assert 0.0 <= val["val_goal_hit"] <= 1.0 and 0.0 <= val["val_coverage"] <= 1.0
+    assert 1.0 <= val["val_goal_steps"] <= 400.0
