@@ -68,10 +68,13 @@ def _spread(spec, pos: np.ndarray) -> dict:
 
 
 def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
-             chance: bool = True, tours: bool = True) -> dict:
+             chance: bool = True, tours: bool = True, initial=None) -> dict:
     """Run every metric of the protocol (default the env's) on ``agent``; returns a
     JSON-ready dict (keys in the module doc). ``chance=False`` skips the random-policy and
     untrained rows, ``tours=False`` the waypoint tours (``waypoint_done`` is then None).
+    ``initial``: the ``(policy params, encoder params)`` the run started from, if the
+    caller has them (the trainer does), for the untrained row; else they are initialised
+    again from the config's seed (the same numbers).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
     second seed's agent (and the untrained row) is evaluated without compiling again."""
@@ -120,7 +123,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
                                random=True)
         out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
-        out["untrained"] = _untrained(agent, seed, p)
+        out["untrained"] = _untrained(agent, seed, p, initial)
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
     return out
@@ -144,12 +147,13 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
     return {**res, "waypoint_done": None, "goal_rule": "best_of_k"}
 
 
-def _untrained(agent, seed: int, protocol: EvalProtocol) -> dict:
+def _untrained(agent, seed: int, protocol: EvalProtocol, initial=None) -> dict:
     """The eval of the agent as initialised for its config's seed (same kernels)."""
     from sags_brax import batched
     from sags_brax.agent import Agent
 
-    pp, ep = batched.kernels(agent).init(jax.random.PRNGKey(agent.config.seed))
+    pp, ep = initial if initial is not None else batched.kernels(agent).init(
+        jax.random.PRNGKey(agent.config.seed))
     res = evaluate(Agent(agent.config, pp, ep, agent.env), seed, protocol, chance=False)
     for k in ("seed", "env", "features", "method", "protocol"):
         res.pop(k)

@@ -245,6 +245,10 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     def member_state(s, k):
         return jax.tree.map(lambda x: x[k], s) if batched else s
 
+    # the networks as initialised (a host copy: the state is donated), for the eval's
+    # untrained row; a resumed run's restore below does not change them
+    initial = parallel.to_host((learner.policy_params(state.agent), state.enc_params))
+
     start_iter = 0
     if resume:
         mem = members[0]
@@ -263,6 +267,12 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             mem.wall_before = mem.log[-1]["wall_time"] if mem.log else 0.0
 
     steps_per_iter = config.num_envs * config.episode_length
+    # Stopping when done (sags_brax.stopping): single runs in one process only; a sweep's
+    # members and a multi-process run go to their iterations.
+    stop_every = config.stop_every if not batched and jax.process_count() == 1 else 0
+    warm = None  # a run that checks needs the eval's kernels mid-run: compile them early
+    if main and stop_every and os.environ.get("SAGS_BRAX_WARM_EVAL", "1") != "0":
+        warm = _warm_eval(config, env, learner, initial)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -272,9 +282,6 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         bar = None if not main else tqdm(total=config.iterations, initial=start_iter,
                                          unit="it", file=sys.stderr, dynamic_ncols=True,
                                          desc=desc)
-    # Stopping when done (sags_brax.stopping): single runs in one process only; a sweep's
-    # members and a multi-process run go to their iterations.
-    stop_every = config.stop_every if not batched and jax.process_count() == 1 else 0
     stopped_at = None
     t0 = time.time()
     t_last = t0
@@ -283,6 +290,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             state, m = run_step(state)
             m = parallel.to_host(m)
             if checks_at(config.env, it, stop_every) and it < config.iterations:
+                if warm is not None:
+                    warm.join()
                 val = _validate(config, env, learner, state, mesh)
                 m.update({f"val_{k}": v for k, v in val.items() if k != "passed"})
                 if val["passed"]:
@@ -333,6 +342,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
               f"stopping rule is met on validation goals (checked every "
               f"{config.stop_every}; sags_brax.stopping)", file=sys.stderr)
 
+    if warm is not None:
+        warm.join()
     agents = []
     state = parallel.to_host(state) if mesh is not None else state
     for k, mem in enumerate(members):
@@ -343,7 +354,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         train_wall = mem.log[-1]["wall_time"] if mem.log else 0.0
         done = mem.log[-1]["iteration"] if mem.log else start_iter
         if evaluate_at_end and not mem.error and main:
-            ev = evaluate(agent, seed=cfg.seed + 1000 if eval_seed is None else eval_seed)
+            ev = evaluate(agent, seed=cfg.seed + 1000 if eval_seed is None else eval_seed,
+                          initial=member_state(initial, k))
             ev.update(env_steps=done * steps_per_iter, train_wall_time=train_wall,
                       iterations=done, stopped_early=stopped_at is not None)
             agent.eval = ev
@@ -354,6 +366,28 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             _print_summary(agent, done, steps_per_iter, train_wall, int(ms.bad_episodes))
         agents.append(agent)
     return agents
+
+
+def _warm_eval(config: Config, env, learner, initial):
+    """Compile the eval's kernels while training runs (runs that check a stopping rule):
+    a thread evaluates the networks as initialised (goals, tours, coverage; no chance
+    rows), which fills the jit caches that the checks and the final eval then hit.
+    Nothing it computes is kept, and it draws no random numbers of the run's.
+    ``SAGS_BRAX_WARM_EVAL=0`` turns it off."""
+    import threading
+
+    from sags_brax.agent import Agent
+    from sags_brax.evaluation import evaluate
+
+    def work():
+        try:
+            evaluate(Agent(config, *initial, env), seed=0, chance=False)
+        except Exception:  # noqa: BLE001 - only a head start: the eval compiles again itself
+            pass
+
+    t = threading.Thread(target=work, name="sags-warm-eval", daemon=True)
+    t.start()
+    return t
 
 
 def _validate(config: Config, env, learner, state, mesh) -> dict:

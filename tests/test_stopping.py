@@ -96,3 +96,24 @@ def test_real_validation_runs_on_a_trained_agent(tmp_path):
     val = agent.metrics[first - 1]
     assert 0.0 <= val["val_goal_hit"] <= 1.0 and 0.0 <= val["val_coverage"] <= 1.0
     assert 1.0 <= val["val_goal_steps"] <= 400.0
+
+
+def test_the_eval_kernels_are_compiled_while_training():
+    """The warm-up thread (runner._warm_eval) fills the jit caches the checks and the final
+    eval use: both plan kernels (goals, tours) and the rollouts, for the run's structure."""
+    import jax
+
+    from sags_brax import batched
+    from sags_brax.agent import Agent
+    from sags_brax.agents import make_learner
+    from sags_brax.runner import _warm_eval
+    from sags_brax.train import init_networks, make_env, make_networks
+
+    cfg = tiny_config(skills=3)  # a structure no other test compiles
+    env = make_env(cfg)
+    state, ep, _ = init_networks(make_networks(cfg, env), env.spec, jax.random.PRNGKey(0))
+    initial = (make_learner(cfg, env).policy_params(state), ep)
+    _warm_eval(cfg, env, make_learner(cfg, env), initial).join(timeout=600)
+    k = batched.kernels(Agent(cfg, *initial, env))
+    assert k.plans._cache_size() == 2 and k.rollouts._cache_size() >= 1
+    assert k.draws._cache_size() == 1
