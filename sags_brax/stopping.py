@@ -29,7 +29,7 @@ BARS: dict[str, Rule] = {
 # steps and coverage (50 goals and 64 skills are a noisy sample), checked from iteration
 # FIRST_CHECK on. Chosen on 16 training seeds (100 to 107, 200 to 207) and confirmed on 8
 # more (docs/scale.md, "Stopping when done"): with the bar itself checked from iteration
-# 5, 12 of 16 seeds met the bar on other goals where they stopped.
+# 5, 13 of those 16 seeds met the bar on other goals where they stopped; with this, 16.
 RULES: dict[str, Rule] = {
     "amoeba": {"goal_hit": (">=", 0.98), "goal_end": (">=", 0.95),
                "goal_steps": ("<=", 38.0), "coverage": (">=", 0.78)},
