@@ -68,25 +68,8 @@ class _Kernels:
             state, enc_params, _ = init_networks(ref.nets, ref.env.spec, key)
             return ref.nets.learner.policy_params(state), enc_params
 
-        @functools.partial(jax.jit, static_argnames=("protocol",))
-        def draws(key, protocol):
-            """Everything random the eval draws from its seed's ``key``, in one program
-            (not a few dozen eager ops): ``evaluation.evaluate``'s keys, goals, tours and
-            skills."""
-            spec, method, p = ref.env.spec, ref.method, protocol
-            names = ("goal", "plan", "cov_z", "cov", "lq_z", "lq", "tour", "tour_run")
-            ks = dict(zip(names, jax.random.split(key, 8), strict=True))
-            out = {f"k_{n}": ks[n] for n in ("plan", "cov", "lq", "tour_run")}
-            if spec.can_plan and p.goals > 0:
-                out["goals"] = spec.sample_goals(ks["goal"], (p.goals, 1))
-                if p.tours > 0:
-                    out["tours"] = spec.sample_goals(ks["tour"], (p.tours, p.tour_waypoints))
-            out["cov_skills"] = method.sample(ks["cov_z"], p.coverage_skills, "exp")
-            out["lq_skills"] = method.sample(ks["lq_z"], p.log_q_episodes)
-            return out
-
         self.rollouts, self.plans, self.field, self.encode = rollouts, plans, field, encode
-        self.init, self.draws = init, draws
+        self.init = init
 
 
 def _structure(agent):

@@ -83,8 +83,8 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
-    d = batched.kernels(agent).draws(jax.random.PRNGKey(seed), p)
-    k_plan, k_cov, k_lq, k_tour_run = d["k_plan"], d["k_cov"], d["k_lq"], d["k_tour_run"]
+    key = jax.random.PRNGKey(seed)
+    k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
     plan = spec.can_plan and p.goals > 0
     out: dict = {}
 
@@ -92,7 +92,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         if not plan:
             return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
                     "waypoint_done": None, "goal_rule": None}
-        goals = np.asarray(d["goals"])
+        goals = np.asarray(spec.sample_goals(k_goal, (p.goals, 1)))
         if not random and not agent.method.can_plan:
             return best_of_k(agent, goals[:, 0], p, k_plan)
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
@@ -101,7 +101,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         res["waypoint_done"] = None
         res["goal_rule"] = "planner"
         if p.tours > 0 and tours:
-            tour_goals = np.asarray(d["tours"])
+            tour_goals = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
             _, t_reached = batched.plans(agent, tour_goals, p.tour_steps, p.plan_alpha, p.radius,
                                          p.rule, k_tour_run, random=random)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
@@ -109,10 +109,10 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
 
     res_goals = goals_and_tours(False)
     method = agent.method
-    a, c = d["cov_skills"]  # SAGS: Fig. 4's A ~ Exp(1)
+    a, c = method.sample(k_cov_z, p.coverage_skills, "exp")  # SAGS: Fig. 4's A ~ Exp(1)
     w_cov = a * c
     cov = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov)
-    a2, c2 = d["lq_skills"]
+    a2, c2 = method.sample(k_lq_z, p.log_q_episodes)
     lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
     score = method.score(a2, c2, lat[:, 0], lat[:, 1])
