@@ -59,17 +59,7 @@ class _Kernels:
         def encode(ep, feat):
             return pol(None, ep).latent_fn(feat)
 
-        @jax.jit
-        def init(key):
-            """``(policy params, encoder params)`` as training initialises them from
-            ``key`` (the eval's untrained row)."""
-            from sags_brax.train import init_networks
-
-            state, enc_params, _ = init_networks(ref.nets, ref.env.spec, key)
-            return ref.nets.learner.policy_params(state), enc_params
-
         self.rollouts, self.plans, self.field, self.encode = rollouts, plans, field, encode
-        self.init = init
 
 
 def _structure(agent):

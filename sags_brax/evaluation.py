@@ -149,12 +149,11 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
 
 def _untrained(agent, seed: int, protocol: EvalProtocol, initial=None) -> dict:
     """The eval of the agent as initialised for its config's seed (same kernels)."""
-    from sags_brax import batched
-    from sags_brax.agent import Agent
+    from sags_brax.agent import Agent, untrained
 
-    pp, ep = initial if initial is not None else batched.kernels(agent).init(
-        jax.random.PRNGKey(agent.config.seed))
-    res = evaluate(Agent(agent.config, pp, ep, agent.env), seed, protocol, chance=False)
+    fresh = untrained(agent.config, agent.env) if initial is None else \
+        Agent(agent.config, *initial, agent.env)
+    res = evaluate(fresh, seed, protocol, chance=False)
     for k in ("seed", "env", "features", "method", "protocol"):
         res.pop(k)
     return res

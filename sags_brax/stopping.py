@@ -16,8 +16,6 @@ without a rule have no stopping.
 
 from __future__ import annotations
 
-from sags_brax.errors import InputError
-
 Rule = dict[str, tuple[str, float]]
 
 # The quality bar a run should meet on anyone's goals (issue #11's, for Amoeba) ...
@@ -44,14 +42,6 @@ def checks_at(env: str, iteration: int, every: int) -> bool:
     return every > 0 and iteration >= FIRST_CHECK.get(env, 0) and iteration % every == 0
 
 
-def rule(env: str) -> Rule:
-    """The stopping rule of ``env``; a one-line ``InputError`` if it has none."""
-    if env not in RULES:
-        raise InputError(f"stop_every: env {env!r} has no stopping rule; allowed: "
-                         f"{', '.join(RULES)} (or stop_every=0)")
-    return RULES[env]
-
-
 def meets(ev: dict, bounds: Rule) -> bool:
     """Whether the eval ``ev`` meets every entry of ``bounds`` (a missing metric fails)."""
     for k, (op, v) in bounds.items():
@@ -70,5 +60,5 @@ def validate(agent) -> dict:
     ev = evaluate(agent, seed=cfg.seed + VALIDATION_OFFSET, chance=False, tours=False)
     keys = ("goal_hit", "goal_end", "goal_steps", "coverage")
     out = {k: ev[k] for k in keys}
-    out["passed"] = meets(ev, rule(cfg.env))
+    out["passed"] = meets(ev, RULES[cfg.env])  # Config refuses stop_every without a rule
     return out
