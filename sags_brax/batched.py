@@ -15,6 +15,7 @@ second seed's agent compiles nothing new.
 
 from __future__ import annotations
 
+import collections
 import functools
 
 import jax
@@ -35,18 +36,21 @@ class _Kernels:
 
     def __init__(self, ref):
         self.ref = ref
+        self.traces = collections.Counter()  # traces per kernel (tracing MJX is slow)
 
         def pol(pp, ep):
             return ref.policy(pp, ep)
 
         @functools.partial(jax.jit, static_argnames=("steps",))
         def rollouts(pp, ep, w, keys, starts, alpha, random, steps):
+            self.traces["rollouts"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s, random))(
                 w, keys, starts)
 
         @functools.partial(jax.jit, static_argnames=("max_steps", "rule"))
         def plans(pp, ep, wps, keys, starts, radius, alpha, random, max_steps, rule):
+            self.traces["plans"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda g, k, s: follow_waypoints(p, g, max_steps, radius, k, alpha,
                                                              rule, s, random))(wps, keys, starts)

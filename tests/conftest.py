@@ -37,3 +37,16 @@ def tiny_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("runs") / "tiny")
     sags_brax.train(tiny_config(), out=out, progress=False, evaluate_at_end=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def gl():
+    """The offscreen GL backend; the tests that draw are skipped, with the reason, only if
+    none at all can be loaded."""
+    from sags_brax import render
+
+    try:
+        return render.gl_backend()
+    except render.RenderError as e:
+        print(f"render tests skipped: {e}")
+        pytest.skip(f"no GL backend can be loaded: {e}")

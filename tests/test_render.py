@@ -17,15 +17,6 @@ W, H = 320, 240
 T = 31
 
 
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        return render.gl_backend()
-    except render.RenderError as e:
-        print(f"render tests skipped: {e}")
-        pytest.skip(f"no GL backend can be loaded: {e}")
-
-
 def path_poses():
     """The body drives along y = -0.5 from x = -0.6 to 0.6, heading 0: 0.04 per frame."""
     x = np.linspace(-0.6, 0.6, T)
@@ -306,6 +297,7 @@ def test_film_a_given_spec(gl):
                                                        camera="angled"), by_name)
 
 
+# (a trained ant run is filmed in test_suite.py, where its eval and figures share kernels)
 ANT_CONFIG = dict(hidden_layers=1, hidden_size=16, num_envs=2, episode_length=20,
                   buffer_size=4000, encoder_batch_size=8, batch_size=8, q_updates=1,
                   iterations=1)
@@ -369,41 +361,3 @@ def test_suite_input_errors_are_one_line(ant_env):
     assert radius == 1.0 and goals[0].tolist() == [[100.0, -50.0]]
     with pytest.raises(InputError, match=r"expected x \(1 number\) for halfcheetah"):
         parse_point("1,2", render.resolve("halfcheetah")[0])
-
-
-def test_render_suite_agent_video(gl, tmp_path, capsys):
-    """A tiny untrained SAGS agent on ant (MJX): two random skills and a goal at 2,0 are
-    filmed into a video whose frames change and are not blank; then the same through
-    ``sags-brax render`` on a run directory (the compiled rollouts are shared)."""
-    import imageio.v3 as iio
-    import jax
-
-    from sags_brax import checkpoint, cli
-    from sags_brax.runner import prepare_run_dir
-    from sags_brax.train import make_train
-
-    agent = untrained_agent("ant", **ANT_CONFIG)
-    out = tmp_path / "ant.mp4"
-    res = render.render_agent(agent, out, random=2, goal=[2.0, 0.0], steps=15, width=64,
-                              height=48)
-    assert len(res["clips"]) == 3 and res["clips"][2].startswith("goal 2,0")
-    assert res["fps"] == 20.0 and (res["width"], res["height"]) == (128, 96)
-    video = iio.imread(out)
-    assert video.shape[0] == res["frames"] == 16
-    assert len(np.unique(video[0].reshape(-1, 3), axis=0)) > 20  # not one colour
-    first = video[0, :48, :64].astype(int)  # a random skill's tile
-    assert max(np.abs(v[:48, :64].astype(int) - first).mean() for v in video[1:]) > 1
-
-    run = str(tmp_path / "run")
-    prepare_run_dir(run, agent.config, force=False)
-    init, _ = make_train(agent.config)
-    checkpoint.save(run, 0, init(jax.random.PRNGKey(0)), keep=1)
-    capsys.readouterr()
-    rc = cli.main(["render", "--run", run, "--out", str(tmp_path / "cli.mp4"), "--random",
-                   "2", "--goal", "2,0", "--steps", "15", "--width", "64", "--height", "48"])
-    cap = capsys.readouterr()
-    assert rc == 0, cap.err
-    assert json.loads(cap.out)["frames"] == 16 and "of ant" in cap.err
-    rc = cli.main(["render", "--run", run, "--goal", "1,2,3"])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "expected x,y (2 numbers) for ant" in err

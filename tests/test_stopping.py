@@ -115,4 +115,4 @@ def test_the_eval_kernels_are_compiled_while_training():
     initial = (make_learner(cfg, env).policy_params(state), ep)
     _warm_eval(cfg, env, make_learner(cfg, env), initial).join(timeout=600)
     k = batched.kernels(Agent(cfg, *initial, env))
-    assert k.plans._cache_size() == 2 and k.rollouts._cache_size() >= 1
+    assert k.traces["plans"] == 2 and k.traces["rollouts"] >= 1

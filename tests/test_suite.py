@@ -1,5 +1,7 @@
 """Brax's locomotion suite behind the SAGS env contract."""
 
+import functools
+import json
 import math
 
 import jax
@@ -11,13 +13,20 @@ import sags_brax
 from sags_brax.errors import InputError
 
 
+@functools.cache
+def jitted(name: str):
+    """``(env, jit(reset), jit(step))`` of the default ``name``, shared by the tests below
+    (compiling MJX takes seconds; eagerly it compiles about a thousand one-op programs)."""
+    env = sags_brax.make(name)
+    return env, jax.jit(env.reset), jax.jit(env.step)
+
+
 @pytest.mark.parametrize("name,feat,pos", [
     ("ant", 2, 2), ("halfcheetah", 1, 1), ("humanoid", 2, 2)])
 def test_suite_env_resets_and_steps(name, feat, pos):
-    env = sags_brax.make(name)
+    env, reset, step = jitted(name)
     spec = env.spec
     assert spec.feature_size == feat and spec.position_size == pos and spec.bounds is None
-    reset, step = jax.jit(env.reset), jax.jit(env.step)
     s = reset(jax.random.PRNGKey(0))
     x0 = np.asarray(spec.position(s))
     key = jax.random.PRNGKey(1)
@@ -60,14 +69,12 @@ def test_reset_at_moves_the_torso_and_keeps_the_observation():
 def test_a_blow_up_is_flagged_and_frozen(field, value):
     # NaN or a value past BLOW_UP in MJX's own state (qpos / qvel; Brax mirrors them in
     # q / qd)
-    env = sags_brax.make("ant")
-    reset = jax.jit(env.reset)  # eagerly, MJX compiles about a thousand one-op programs
+    env, reset, step = jitted("ant")
     s = reset(jax.random.PRNGKey(0))
     ps = s.pipeline_state
     mirror = {"qvel": "qd", "qpos": "q"}[field]
     ps = ps.replace(**{field: getattr(ps, field).at[0].set(value),
                        mirror: getattr(ps, mirror).at[0].set(value)})
-    step = jax.jit(env.step)
     nxt = step(s.replace(pipeline_state=ps), jnp.zeros(env.action_size))
     assert float(nxt.info["bad"]) == 1.0
     later = step(nxt, jnp.ones(env.action_size))
@@ -87,23 +94,98 @@ def test_terminate_option_keeps_brax_termination():
     assert float(s.done) == 1.0
 
 
-def test_short_sags_run_on_ant_writes_a_loadable_run(tmp_path):
+# --- a short SAGS run on ant, end to end: train, load, evaluate, film, draw ---------
+# Every rollout below is one skill (or one goal) of STEPS steps, the training episode
+# length: the eval, the video and the figures share one compiled rollout kernel and one
+# planning kernel (``sags_brax.batched``), since tracing and compiling MJX is most of
+# the time here.
+STEPS = 20
+
+
+@pytest.fixture(scope="module")
+def ant_run(tmp_path_factory):
     cfg = sags_brax.Config.for_env(
-        "ant", skills=2, num_envs=4, episode_length=20, buffer_size=400, q_updates=4,
+        "ant", skills=2, num_envs=4, episode_length=STEPS, buffer_size=400, q_updates=4,
         batch_size=16, encoder_batch_size=16, hidden_layers=1, hidden_size=32, iterations=2,
         checkpoint_every=1)
     assert cfg.agent == "auto" and cfg.alpha_mode == "tuned" and cfg.obs_norm
-    out = str(tmp_path / "ant")
+    out = str(tmp_path_factory.mktemp("suite") / "ant")
     agent = sags_brax.train(cfg, out, progress=False, evaluate_at_end=False)
     assert len(agent.metrics) == 2
     assert all(math.isfinite(v) for m in agent.metrics for v in m.values())
-    loaded = sags_brax.load(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def ant_agent(ant_run):
+    return sags_brax.load(ant_run)
+
+
+def test_short_sags_run_on_ant_writes_a_loadable_run(ant_agent):
+    from sags_brax import batched
+
+    loaded = ant_agent
     assert loaded.nets.learner.name == "sac" and loaded.spec.name == "ant"
-    # coverage and log q rollouts of one shape (4 x 20 steps, the episode length): one
-    # compiled rollout kernel serves both (compiling MJX is most of this test's time)
-    proto = loaded.spec.protocol.replace(goals=3, goal_steps=15, coverage_skills=4,
-                                         coverage_steps=20, log_q_episodes=4)
+    proto = loaded.spec.protocol.replace(goals=1, goal_steps=STEPS, coverage_skills=1,
+                                         coverage_steps=STEPS, log_q_episodes=1)
     ev = sags_brax.evaluate(loaded, seed=1, protocol=proto)
     assert ev["env"] == "ant" and ev["coverage_cells"] >= 1 and ev["coverage"] >= 1
     assert 0.0 <= ev["goal_hit"] <= 1.0 and ev["random_policy"]["coverage_cells"] >= 1
     assert ev["waypoint_done"] is None  # the suite protocol has no tours
+    # the agent, the random policy and the untrained row (its parameters initialised
+    # afresh, the loaded ones restored from disk) ran through one trace of each kernel
+    assert batched.kernels(loaded).traces == {"rollouts": 1, "plans": 1}
+
+
+def test_render_suite_agent_video(gl, ant_run, ant_agent, tmp_path, capsys):
+    """Two random skills and a goal at 2,0 of the ant run are filmed into a video whose
+    frames change and are not blank; then the same through ``sags-brax render`` on the
+    run directory."""
+    import imageio.v3 as iio
+
+    from sags_brax import cli, render
+
+    out = tmp_path / "ant.mp4"
+    res = render.render_agent(ant_agent, out, random=2, goal=[2.0, 0.0], steps=STEPS,
+                              width=64, height=48)
+    assert len(res["clips"]) == 3 and res["clips"][2].startswith("goal 2,0")
+    assert res["fps"] == 20.0 and (res["width"], res["height"]) == (128, 96)
+    video = iio.imread(out)
+    assert video.shape[0] == res["frames"] == STEPS + 1
+    assert len(np.unique(video[0].reshape(-1, 3), axis=0)) > 20  # not one colour
+    first = video[0, :48, :64].astype(int)  # a random skill's tile
+    assert max(np.abs(v[:48, :64].astype(int) - first).mean() for v in video[1:]) > 1
+
+    capsys.readouterr()
+    rc = cli.main(["render", "--run", ant_run, "--out", str(tmp_path / "cli.mp4"), "--random",
+                   "2", "--goal", "2,0", "--steps", str(STEPS), "--width", "64", "--height",
+                   "48"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert json.loads(cap.out)["frames"] == STEPS + 1 and "of ant" in cap.err
+    rc = cli.main(["render", "--run", ant_run, "--goal", "1,2,3"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "expected x,y (2 numbers) for ant" in err
+
+
+def test_path_figures_of_an_unbounded_suite_agent(ant_agent, tmp_path):
+    """The ant run (no arena: limits from the data) draws the random-skill and skill-path
+    figures, each a non-blank PNG of its size and a PDF."""
+    import matplotlib.image
+
+    from sags_brax import viz
+
+    assert ant_agent.spec.bounds is None
+    dpi = 40
+    for paths, kind in (
+            (viz.random_skill_paths(ant_agent, str(tmp_path / "rs"), count=1, steps=STEPS,
+                                    dpi=dpi), "random_skills"),
+            (viz.skill_paths(ant_agent, str(tmp_path / "sp"), skills=[[1.0, 0.0]],
+                             steps=STEPS, dpi=dpi), "skill_paths")):
+        assert [p[-4:] for p in paths] == [".png", ".pdf"]
+        img = matplotlib.image.imread(paths[0])
+        w, h = viz.SIZES[kind]
+        assert img.shape[:2] == (round(h * dpi), round(w * dpi))
+        assert img[..., :3].std() > 0.01
+        with open(paths[1], "rb") as fh:
+            assert fh.read(5) == b"%PDF-"

@@ -10,15 +10,14 @@ from conftest import tiny_config
 
 from sags_brax import viz
 from sags_brax.cli import main
-from sags_brax.config import Config
 
 DPI = 40
 
 
-def untrained(skills=None, cfg=None):
+def untrained(skills=None):
     from sags_brax.agent import untrained as fresh
 
-    return fresh(tiny_config(skills=skills) if cfg is None else cfg)
+    return fresh(tiny_config(skills=skills))
 
 
 @pytest.fixture(scope="module")
@@ -157,17 +156,3 @@ def test_figures_cli_errors(tiny_run, tmp_path, capsys, argv, message):
 def test_figures_cli_missing_run(tmp_path, capsys):
     code = main(["figures", "--run", str(tmp_path / "none"), "--out", str(tmp_path)])
     assert code == 2 and "does not exist" in capsys.readouterr().err
-
-
-def test_path_figures_of_an_unbounded_suite_agent(tmp_path):
-    """An untrained ant (no arena: limits from the data) draws the random-skill and
-    skill-path figures; both use 8 skills of 20 steps, so MJX compiles one rollout."""
-    cfg = Config.for_env("ant", hidden_layers=1, hidden_size=16, num_envs=2,
-                         episode_length=20, buffer_size=4000, encoder_batch_size=8,
-                         batch_size=8, q_updates=1, skills=2)
-    ant = untrained(cfg=cfg)
-    assert ant.spec.bounds is None
-    rs = viz.random_skill_paths(ant, str(tmp_path / "rs"), count=8, steps=20, dpi=DPI)
-    check(rs, viz.SIZES["random_skills"])
-    sp = viz.skill_paths(ant, str(tmp_path / "sp"), steps=20, dpi=DPI)
-    check(sp, viz.SIZES["skill_paths"])

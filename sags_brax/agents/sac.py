@@ -107,7 +107,11 @@ class SACLearner:
                         critic_opt=self.critic_tx.init(critic),
                         alpha_opt=self.alpha_tx.init(log_alpha),
                         obs_stats=running_statistics.init_state(
-                            jnp.zeros((self.obs_size,), jnp.float32)),
+                            jnp.zeros((self.obs_size,), jnp.float32),
+                            # a strong f32 (Brax's default 0.0 is weak-typed, and a
+                            # restored or host copy is not: every eval kernel would be
+                            # traced again for the untrained row or a loaded run)
+                            std_eps=jnp.float32(0.0)),
                         steps=jnp.zeros((), jnp.int32))
 
     def policy_params(self, state: SACState):
