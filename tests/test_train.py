@@ -25,15 +25,28 @@ def tree_equal(a, b):
 
 
 def test_target_network_really_refreshes():
-    _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=5))
+    # one training iteration of 10 updates with a refresh every 5: the target is the latest
+    s0, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=5))
     q1 = s1.agent  # the soft-Q learner's state
     assert int(q1.steps) == 10 and tree_equal(q1.target, q1.q)
-    s0, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=7))
-    # refreshed once (after update 7): neither the initial nor the latest parameters
-    assert not tree_equal(s1.agent.target, s1.agent.q)
-    assert not tree_equal(s1.agent.target, s0.agent.q)
-    _, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=11))
-    assert tree_equal(s1.agent.target, s0.agent.q)
+    # the same 10 updates of the learner alone (a small program, not a whole iteration)
+    # from that iteration's buffer, with other periods
+    from sags_brax.agents import make_learner
+    from sags_brax.train import make_env
+
+    idx = s1.buffer.sample_indices(jax.random.PRNGKey(3), (10, 32))
+
+    def ten_updates(period):
+        cfg = tiny_config(q_updates=10, target_period=period)
+        learner = make_learner(cfg, make_env(cfg))
+        body = lambda agent, i: (learner.update(agent, s1.buffer.gather(*i))[0], ())
+        return jax.jit(lambda agent: jax.lax.scan(body, agent, idx)[0])(s0.agent)
+
+    a = ten_updates(7)  # refreshed once (after update 7): neither initial nor latest
+    assert int(a.steps) == 10
+    assert not tree_equal(a.target, a.q) and not tree_equal(a.target, s0.agent.q)
+    a = ten_updates(11)  # never refreshed
+    assert tree_equal(a.target, s0.agent.q) and not tree_equal(a.q, s0.agent.q)
 
 
 @pytest.mark.parametrize("relabel", [True, False])
