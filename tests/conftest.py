@@ -1,3 +1,11 @@
+"""Shared test setup. CI runs ``pytest -m "not slow"`` on 2 cores within 20 minutes, and
+most of that time is tracing and compiling, not running: an MJX program (a suite env's
+step, rollout or plan) takes 10 to 12 s to trace and 13 to 24 s to compile there. So
+tests share what they compile: one jitted ``reset`` / ``step`` per env and module, one
+trained suite run that the eval, video and figure tests all use, rollouts of one shape
+(``sags_brax.batched`` compiles once per agent structure and shape; ``kernels(agent).traces``
+counts the traces), and JAX's persistent cache across the session (below)."""
+
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
