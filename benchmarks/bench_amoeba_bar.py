@@ -23,9 +23,6 @@ import sys
 import tempfile
 import time
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "scripts"))
-
 GOALS = {"cold": 20.0, "warm": 12.0}
 
 
@@ -44,7 +41,7 @@ def run(seed: int, extra: list[str], cache: str, out: str) -> dict:
 
 
 def main() -> None:
-    from amoeba_schedule import meets
+    from sags_brax.stopping import BARS, meets
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[7])
@@ -69,7 +66,7 @@ def main() -> None:
                               f"{ev['iterations']} | {ev['train_wall_time']:.1f} | "
                               f"{ev['goal_hit']:.2f} | {ev['goal_end']:.2f} | "
                               f"{ev['goal_steps']:.1f} | {ev['coverage']:.3f} | "
-                              f"{'yes' if meets(ev) else 'no'} |", flush=True)
+                              f"{'yes' if meets(ev, BARS['amoeba']) else 'no'} |", flush=True)
                 for phase in ("cold", "warm"):
                     ratios[phase].append(walls["default", phase] / walls["stop_every=0", phase])
     finally:

@@ -272,7 +272,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     stop_every = config.stop_every if not batched and jax.process_count() == 1 else 0
     warm = None  # a run that checks needs the eval's kernels mid-run: compile them early
     if main and stop_every and os.environ.get("SAGS_BRAX_WARM_EVAL", "1") != "0":
-        warm = _warm_eval(config, env, learner, initial)
+        warm = _warm_eval(config, env, initial)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -368,7 +368,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     return agents
 
 
-def _warm_eval(config: Config, env, learner, initial):
+def _warm_eval(config: Config, env, initial):
     """Compile the eval's kernels while training runs (runs that check a stopping rule):
     a thread evaluates the networks as initialised (goals, tours, coverage; no chance
     rows), which fills the jit caches that the checks and the final eval then hit.

@@ -57,8 +57,6 @@ def validate(agent) -> dict:
     from sags_brax.evaluation import evaluate
 
     cfg = agent.config
+    rule = RULES[cfg.env]  # Config refuses stop_every on an env without a rule
     ev = evaluate(agent, seed=cfg.seed + VALIDATION_OFFSET, chance=False, tours=False)
-    keys = ("goal_hit", "goal_end", "goal_steps", "coverage")
-    out = {k: ev[k] for k in keys}
-    out["passed"] = meets(ev, RULES[cfg.env])  # Config refuses stop_every without a rule
-    return out
+    return {**{k: ev[k] for k in rule}, "passed": meets(ev, rule)}

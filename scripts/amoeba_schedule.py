@@ -70,8 +70,7 @@ def main() -> None:
         run = os.path.join(args.out, name)
         mcfg = sags_brax.load(run).config
         stop = None
-        for ck in sorted(list_checkpoints(run),
-                         key=lambda c: int(c.rsplit("_", 1)[1].split(".")[0])):
+        for ck in list_checkpoints(run):  # in iteration order (zero-padded names)
             it = int(ck.rsplit("_", 1)[1].split(".")[0])
             pp, ep = restore_params(ck, mcfg)
             ag = Agent(mcfg, pp, ep)

@@ -113,6 +113,6 @@ def test_the_eval_kernels_are_compiled_while_training():
     env = make_env(cfg)
     state, ep, _ = init_networks(make_networks(cfg, env), env.spec, jax.random.PRNGKey(0))
     initial = (make_learner(cfg, env).policy_params(state), ep)
-    _warm_eval(cfg, env, make_learner(cfg, env), initial).join(timeout=600)
+    _warm_eval(cfg, env, initial).join(timeout=600)
     k = batched.kernels(Agent(cfg, *initial, env))
     assert k.traces["plans"] == 2 and k.traces["rollouts"] >= 1
