@@ -3,7 +3,8 @@ limit, measured in one run.
 
     python benchmarks/bench_profile.py [--config author|default] [--repeats 5]
 
-Parts of one iteration (each jitted alone, timed after compile, median of ``--repeats``):
+Parts of one iteration (each jitted alone, timed after compile, median of ``--repeats``;
+the update loop and the bare chain below alternate, loop, chain, loop, ...):
 collection (the env and the policy, ``num_envs`` episodes), relabelling (the encoder over
 the buffer), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``), the
 encoder updates, and the host round trip of the metrics. Then the limits, at the same
@@ -35,6 +36,21 @@ def timed(f, *args, repeats: int):
         jax.block_until_ready(f(*args))
         ts.append(time.perf_counter() - t0)
     return statistics.median(ts), min(ts), max(ts)
+
+
+def timed_pair(f, f_args, g, g_args, repeats: int):
+    """``f`` and ``g`` timed alternately (f, g, f, g, ...), so that drift in the machine's
+    speed hits both alike: their ``(median, min, max)`` and the per-pair ratios ``g / f``."""
+    for fn, a in ((f, f_args), (g, g_args)):
+        jax.block_until_ready(fn(*a))  # compile
+    tf, tg = [], []
+    for _ in range(repeats):
+        for fn, a, ts in ((f, f_args, tf), (g, g_args, tg)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*a))
+            ts.append(time.perf_counter() - t0)
+    stats = lambda ts: (statistics.median(ts), min(ts), max(ts))
+    return stats(tf), stats(tg), [b / a for a, b in zip(tf, tg, strict=True)]
 
 
 def matmul_flops(sizes, batch: int, updates: int) -> float:
@@ -100,11 +116,11 @@ def main() -> None:
 
     key = jax.random.PRNGKey(1)
     t_step = timed(lambda s: jstep(s)[1], state, repeats=args.repeats)
-    t_upd = timed(updates, state.agent, key, repeats=args.repeats)
     sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
         [learner.table.shape[0]]
     chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
-    t_chain = timed(chain, *chain_args, repeats=args.repeats)
+    t_upd, t_chain, ratios = timed_pair(updates, (state.agent, key), chain, chain_args,
+                                        repeats=args.repeats)
     f_upd = f_chain = matmul_flops(sizes, cfg.batch_size, cfg.q_updates)
     _, m = jstep(state)
     jax.block_until_ready(m)
@@ -122,7 +138,9 @@ def main() -> None:
           f"{f_upd / t_upd[0] / 1e9:.1f} GFLOP/s")
     print(f"bare matmul chain        {t_chain[0]:.3f} s ({t_chain[1]:.3f}-{t_chain[2]:.3f}); "
           f"{f_chain / 1e9:.2f} GFLOP, {f_chain / t_chain[0] / 1e9:.1f} GFLOP/s")
-    print(f"update loop / bare chain throughput: {t_chain[0] / t_upd[0]:.2f}")
+    print(f"update loop / bare chain throughput: {t_chain[0] / t_upd[0]:.2f} (ratio of the "
+          f"medians; per alternating pair {min(ratios):.2f} to {max(ratios):.2f}, median "
+          f"{statistics.median(ratios):.2f})")
     print(f"metrics host round trip  {t_host * 1e3:.2f} ms")
 
 

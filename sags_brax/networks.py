@@ -10,8 +10,17 @@ import jax
 import jax.numpy as jnp
 
 
+def elu(x: jax.Array) -> jax.Array:
+    """ELU, ``x`` for ``x > 0`` else ``exp(x) - 1``, written with ``exp`` where
+    ``jax.nn.elu`` uses ``expm1``: XLA's CPU backend vectorises ``exp`` but not ``expm1``,
+    and at the networks' shapes the activations were a sixth of a training iteration
+    (``benchmarks/bench_activation.py``). The two differ by at most about 1e-7 (``exp(x) - 1``
+    rounds where ``expm1`` does not, near 0), far below anything the learners resolve."""
+    return jnp.where(x > 0, x, jnp.exp(jnp.where(x > 0, 0.0, x)) - 1.0)
+
+
 class MLP(nn.Module):
-    """ELU hidden layers, linear output."""
+    """ELU hidden layers (``elu``, looked up when traced), linear output."""
 
     hidden: Sequence[int]
     out: int
@@ -19,7 +28,7 @@ class MLP(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for h in self.hidden:
-            x = nn.elu(nn.Dense(h)(x))
+            x = elu(nn.Dense(h)(x))
         return nn.Dense(self.out)(x)
 
 

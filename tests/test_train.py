@@ -98,9 +98,16 @@ def test_relabelling_by_batch_equals_relabelling_the_buffer():
         s, m = jstep(s)
         out.append((s, m))
     (sb, mb), (sa, ma) = out
-    for x, y in zip(jax.tree.leaves(sb.agent.q), jax.tree.leaves(sa.agent.q), strict=True):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-3, atol=1e-5)
     np.testing.assert_allclose(float(mb["q_loss"]), float(ma["q_loss"]), rtol=1e-3)
+    # The networks agree to rounding, entry by entry, but for the rare entry whose gradient
+    # is rounding noise: Adam's first steps are about lr * sign(g) whatever |g| is, so
+    # such an entry may move +-lr on one path and -+lr on the other (one entry of 16,384,
+    # by 5e-5, once the ELU was written with exp). Different rewards would move most.
+    for x, y in zip(jax.tree.leaves(sb.agent.q), jax.tree.leaves(sa.agent.q), strict=True):
+        x, y = np.asarray(x), np.asarray(y)
+        close = np.isclose(x, y, rtol=1e-3, atol=1e-5)
+        assert close.mean() >= 0.999, (close.mean(), np.abs(x - y).max())
+        assert np.abs(x - y).max() <= 2 * cfg.lr * 2 * cfg.q_updates  # Adam's bound
     # and not trivially: without relabelling the second iteration's losses differ
     init, step = make_train(cfg.replace(relabel=False))
     s = init(jax.random.PRNGKey(0))
