@@ -11,7 +11,7 @@ import numpy as np
 
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
-from sags_brax.planning import ATTENTION_RULES, make_policy
+from sags_brax.planning import ATTENTION_RULES, ON_ARRIVAL, make_policy
 from sags_brax.train import make_env, make_networks
 
 
@@ -101,13 +101,20 @@ class Agent:
         return {k: v[0] for k, v in recs.items()}
 
     def follow(self, waypoints, max_steps: int = 400, radius: float | None = None, key=None,
-               alpha: float = 0.01, rule: str = "direction", start=None):
+               alpha: float = 0.01, rule: str = "direction", start=None,
+               on_arrival: str = "plan"):
         """Plan closed loop through ``waypoints`` (``[k, P]`` points of the position plane).
         Returns ``(records, arrived)``, arrived = every waypoint reached in order within
-        ``radius`` (default the env's eval radius)."""
+        ``radius`` (default the env's eval radius). After the last waypoint the planner
+        plans on to it (``on_arrival="plan"``) or, as Algorithm 2's ``while not arrived``
+        checked at every step, rests while within the radius and plans again only if the
+        body leaves it (``"stop"``: a momentum body coasts to rest there)."""
         if rule not in ATTENTION_RULES:
             raise InputError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
+        if on_arrival not in ON_ARRIVAL:
+            raise InputError(f"unknown on_arrival {on_arrival!r}; allowed: "
+                             f"{', '.join(ON_ARRIVAL)}")
         radius = self.spec.protocol.radius if radius is None else radius
         check_run_args(steps=max_steps, alpha=alpha, radius=radius)
         if not self.spec.can_plan:
@@ -120,17 +127,18 @@ class Agent:
         from sags_brax import batched
 
         recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
-                                      float(radius), rule, key, start)
+                                      float(radius), rule, key, start, on_arrival=on_arrival)
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
 
     def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,
-              alpha: float = 0.01, rule: str = "direction", start=None):
+              alpha: float = 0.01, rule: str = "direction", start=None,
+              on_arrival: str = "plan"):
         """Plan closed loop to ``goal`` (a point of the position plane); ``(records,
-        arrived)``."""
+        arrived)``. ``on_arrival`` as for ``follow``."""
         g = self.spec.check_points(goal, "goal")
         if g.shape[0] != 1:
             raise InputError(f"a goal is one point, got {g.shape[0]}")
-        return self.follow(g, max_steps, radius, key, alpha, rule, start)
+        return self.follow(g, max_steps, radius, key, alpha, rule, start, on_arrival)
 
 
 def untrained(config: Config, env=None, seed: int | None = None) -> Agent:

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sags_brax.errors import InputError
-from sags_brax.planning import follow_waypoints, skill_rollout
+from sags_brax.planning import ON_ARRIVAL, follow_waypoints, skill_rollout
 
 _CACHE: dict = {}
 _CACHE_SIZE = 8
@@ -49,11 +49,12 @@ class _Kernels:
                 w, keys, starts)
 
         @functools.partial(jax.jit, static_argnames=("max_steps", "rule"))
-        def plans(pp, ep, wps, keys, starts, radius, alpha, random, max_steps, rule):
+        def plans(pp, ep, wps, keys, starts, radius, alpha, random, stop, max_steps, rule):
             self.traces["plans"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda g, k, s: follow_waypoints(p, g, max_steps, radius, k, alpha,
-                                                             rule, s, random))(wps, keys, starts)
+                                                             rule, s, random, stop))(
+                wps, keys, starts)
 
         @jax.jit
         def field(pp, ep, pts):
@@ -135,10 +136,16 @@ def rollouts(agent, w, steps: int, alpha: float, key=None, start=None,
 
 
 def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float = 0.05,
-          rule: str = "direction", key=None, start=None, random: bool = False):
+          rule: str = "direction", key=None, start=None, random: bool = False,
+          on_arrival: str = "plan"):
     """Closed-loop planning for each tour of ``waypoints`` ``[B, k, P]`` (a goal: k = 1).
     Returns numpy ``(records, reached [B, k])``, reached = the first-arrival step of each
-    waypoint or -1. ``random``: uniformly random actions instead (the chance level)."""
+    waypoint or -1. ``random``: uniformly random actions instead (the chance level).
+    ``on_arrival`` (``ON_ARRIVAL``): after the last waypoint, ``plan`` on to it or
+    ``stop`` (the env's rest action while within the radius: Algorithm 2's ``while not
+    arrived``), one compiled kernel for both."""
+    if on_arrival not in ON_ARRIVAL:
+        raise InputError(f"unknown on_arrival {on_arrival!r}; allowed: {', '.join(ON_ARRIVAL)}")
     wps = jnp.asarray(waypoints, jnp.float32)
     p = agent.env.spec.position_size
     if wps.ndim != 3 or wps.shape[-1] != p:
@@ -148,7 +155,8 @@ def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float =
     recs, reached = kernels(agent).plans(agent.policy_params, agent.enc_params, wps,
                                          jax.random.split(key, b), _starts(agent, start, b),
                                          jnp.float32(radius), jnp.float32(alpha),
-                                         jnp.bool_(random), max_steps=int(max_steps), rule=rule)
+                                         jnp.bool_(random), jnp.bool_(on_arrival == "stop"),
+                                         max_steps=int(max_steps), rule=rule)
     return _host(recs), np.asarray(jax.device_get(reached))
 
 

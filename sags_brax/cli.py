@@ -16,6 +16,9 @@ import sys
 
 from sags_brax.errors import InputError
 
+# sags_brax.planning.ON_ARRIVAL, spelled out so that the parser is built without JAX
+ON_ARRIVAL = ("plan", "stop")
+
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
 CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
@@ -143,6 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("eval", help="evaluate a run: log_q, coverage, goal reaching")
     e.add_argument("--run", required=True)
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--on-arrival", choices=ON_ARRIVAL, default=None,
+                   help="after arrival the planner plans on to the goal (plan, the env's "
+                   "protocol default) or, as Algorithm 2's while-not-arrived, rests while "
+                   "within the radius (stop)")
     e.add_argument("--out", help="JSON file to write (default RUN/eval_seed<S>.json)")
 
     pl = sub.add_parser("plan", help="steer a trained agent zero-shot to a goal or waypoints")
@@ -159,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: greedy)")
     pl.add_argument("--rule", default="direction", help="attention rule: direction, paper, "
                     "argmax")
+    pl.add_argument("--on-arrival", choices=ON_ARRIVAL, default="plan",
+                    help="after the last waypoint: plan on to it (plan) or, as Algorithm 2's "
+                    "while-not-arrived, give the env's rest action while within the radius "
+                    "(stop)")
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", help="write the trajectory to this JSON file")
 
@@ -289,7 +300,9 @@ def cmd_eval(args) -> int:
     from sags_brax.evaluation import evaluate
 
     agent = load(args.run)
-    ev = evaluate(agent, seed=args.seed)
+    protocol = None if args.on_arrival is None else \
+        agent.spec.protocol.replace(on_arrival=args.on_arrival)
+    ev = evaluate(agent, seed=args.seed, protocol=protocol)
     out = args.out or os.path.join(args.run, f"eval_seed{args.seed}.json")
     atomic_write(out, json.dumps(ev, indent=2).encode())
     _print_eval(ev)
@@ -316,7 +329,7 @@ def cmd_plan(args) -> int:
     radius = agent.spec.protocol.radius if args.radius is None else args.radius
     recs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=radius,
                                  key=jax.random.PRNGKey(args.seed), alpha=args.alpha,
-                                 rule=args.rule, start=start)
+                                 rule=args.rule, start=start, on_arrival=args.on_arrival)
     pos = np.asarray(recs["pos"])  # the env's position plane
     d = np.linalg.norm(pos[:, None] - np.asarray(wps, np.float32)[None], axis=-1)
     res = {"arrived": arrived, "final_position": pos[-1].round(4).tolist(),

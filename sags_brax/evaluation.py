@@ -15,7 +15,10 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
 - ``goal_hit`` / ``goal_end``: fraction of ``goals`` goals (uniform in the shrunk arena,
   or at ``goal_distance`` from the start) that the closed-loop planner, started fresh at
   the origin for each, comes within ``radius`` of at any step / at the last step, in
-  ``goal_steps`` steps at ``plan_alpha``; ``goal_dist``: mean final distance;
+  ``goal_steps`` steps at ``plan_alpha`` (after arrival it plans on to the goal, or with
+  ``protocol.on_arrival = "stop"`` the body gets the env's rest action while within the
+  radius, Algorithm 2's ``while not arrived``; the JSON's ``protocol`` says which);
+  ``goal_dist``: mean final distance;
   ``goal_steps``: mean steps to first arrival (a miss counts ``goal_steps``). Absent
   (``None``) where the features do not hold the position. ``goal_rule`` says how the
   skill was chosen: ``planner`` (the method's zero-shot rule: SAGS's Algorithm 2,
@@ -96,14 +99,15 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         if not random and not agent.method.can_plan:
             return best_of_k(agent, goals[:, 0], p, k_plan)
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
-                                      p.rule, k_plan, random=random)
+                                      p.rule, k_plan, random=random, on_arrival=p.on_arrival)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
         res["goal_rule"] = "planner"
         if p.tours > 0 and tours:
             tour_goals = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
             _, t_reached = batched.plans(agent, tour_goals, p.tour_steps, p.plan_alpha, p.radius,
-                                         p.rule, k_tour_run, random=random)
+                                         p.rule, k_tour_run, random=random,
+                                         on_arrival=p.on_arrival)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
         return res
 

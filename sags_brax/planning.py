@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from sags_brax.errors import InputError
 
 ATTENTION_RULES = ("direction", "paper", "argmax")
+ON_ARRIVAL = ("plan", "stop")  # after the last waypoint: plan on to it, or stop (Algorithm 2)
 
 
 def plan_skill(dl: jax.Array, rule: str = "direction"):
@@ -108,13 +109,17 @@ def random_action(env, key) -> jax.Array:
 
 def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
                      alpha: float = 0.01, rule: str = "direction", start=None,
-                     random: bool = False):
+                     random: bool = False, stop=False):
     """Closed-loop planning along ``waypoints`` ``[k, P]`` (a goal is ``k = 1``).
 
     The target switches to the next waypoint once within ``radius`` of the current one.
-    Returns ``(records, reached [k] first-arrival step or -1)``; ``random`` acts uniformly
-    at random instead (the chance level); ``alpha``, ``radius`` and ``random`` may be
-    traced scalars."""
+    After the last one is reached the planner goes on planning to it (``stop`` False), or
+    acts as Algorithm 2's ``while not arrived`` loop, checked at every step (``stop``
+    True): while within ``radius`` of the last waypoint the body gets the env's rest
+    action, all zeros (no thrust or turn; zero torques), and should it coast or fall out
+    of the radius the planner takes over again. Returns ``(records, reached [k]
+    first-arrival step or -1)``; ``random`` acts uniformly at random instead (the chance
+    level); ``alpha``, ``radius``, ``random`` and ``stop`` may be traced scalars."""
     k = waypoints.shape[0]
     k0, key = jax.random.split(key)
     state = pol.env.reset_at(k0, start)
@@ -125,6 +130,7 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
         pos = spec.position(state)
         hit = jnp.linalg.norm(pos - waypoints[i]) < radius
         reached = jnp.where(hit & (reached[i] < 0), reached.at[i].set(t), reached)
+        at_last = hit & (i == k - 1)  # within the radius of the last waypoint, now
         i = jnp.where(hit, jnp.minimum(i + 1, k - 1), i)
         if random is True:
             action = random_action(pol.env, kk)
@@ -135,6 +141,8 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
             action = pol.act(state.obs, w, kk, alpha)
             if random is not False:  # a traced flag
                 action = jnp.where(random, random_action(pol.env, kk), action)
+        if stop is not False:  # Algorithm 2: no planning while arrived
+            action = jnp.where(stop & at_last, jnp.zeros_like(action), action)
         return (pol.env.step(state, action), i, reached, t + 1), _record(pol, state)
 
     init = (state, jnp.zeros((), jnp.int32), -jnp.ones((k,), jnp.int32), jnp.zeros((), jnp.int32))

@@ -4,6 +4,7 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 
 from sags_brax.cli import main
@@ -57,6 +58,13 @@ def test_plan_and_eval_work(capsys, tiny_run, tmp_path):
     code, out, _ = run_cli(capsys, "plan", "--run", tiny_run, "--waypoints",
                            "0.1,0.1 -0.2,0.3", "--max-steps", "10")
     assert code == 0 and json.loads(out)["steps"] == 10
+    # Algorithm 2's end: a goal within the radius of the start is reached at step 0, and
+    # the body then gets the rest action for all 20 steps
+    code, out, _ = run_cli(capsys, "plan", "--run", tiny_run, "--goal", "0.01,0",
+                           "--max-steps", "20", "--on-arrival", "stop",
+                           "--out", str(tmp_path / "s.json"))
+    assert code == 0 and json.loads(out)["first_arrival_step"] == 0
+    assert np.ptp(np.asarray(json.load(open(tmp_path / "s.json"))["positions"]), axis=0).max() == 0
 
 
 def test_train_help_documents_every_field(capsys):
@@ -218,6 +226,14 @@ def test_eval_writes_its_metrics(capsys, tmp_path):
     printed = json.loads(out)
     assert "protocol" not in printed
     assert printed == {k: v for k, v in ev.items() if k != "protocol"}
+    assert ev["protocol"]["on_arrival"] == "plan"
+    # --on-arrival stop: Amoeba at rest holds its pose, so every goal hit is a goal ended
+    code, _, err = run_cli(capsys, "eval", "--run", run, "--seed", "3", "--on-arrival", "stop",
+                           "--out", str(tmp_path / "stop.json"))
+    assert code == 0, err
+    ev_stop = json.load(open(tmp_path / "stop.json"))
+    assert ev_stop["protocol"]["on_arrival"] == "stop"
+    assert ev_stop["goal_hit"] == ev["goal_hit"] and ev_stop["goal_end"] == ev_stop["goal_hit"]
 
 
 def test_compile_cache_switch(monkeypatch, tmp_path):
@@ -237,3 +253,9 @@ def test_compile_cache_switch(monkeypatch, tmp_path):
         assert (tmp_path / "c").is_dir()
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
+
+
+def test_on_arrival_choices_match_the_planner():
+    from sags_brax import cli, planning
+
+    assert cli.ON_ARRIVAL == planning.ON_ARRIVAL

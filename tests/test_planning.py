@@ -74,3 +74,27 @@ def test_waypoints_switch_in_order():
     assert (r >= 0).all() and r[0] < r[1] < r[2]
     for i, t in enumerate(r):
         assert np.linalg.norm(obs[t, :2] - wps[i]) < 0.05
+
+
+def test_on_arrival_stop_rests_after_the_last_waypoint_plan_goes_on():
+    """Algorithm 2 ends on arrival (``stop``): from the arrival step on the body gets the
+    rest action and holds its pose; ``plan`` (the default) keeps acting. A policy that
+    always drives forward makes the two tell apart: on the x axis it arrives within 0.05
+    of x = 0.3 at step 13 (x = 0.26), then either stops there or drives on to the wall."""
+    env = Amoeba()
+    pol = Policy(env, lambda obs, w, key, t: jnp.array([1.0, 0.0]), lambda f: f[..., :2])
+    goal = jnp.array([[0.3, 0.0]])
+    run = jax.jit(lambda stop: follow_waypoints(pol, goal, 100, 0.05, jax.random.PRNGKey(0),
+                                                0.0, start=jnp.zeros(3), stop=stop))
+    (rs, reached_s), (rp, reached_p) = run(jnp.bool_(True)), run(jnp.bool_(False))
+    assert int(reached_s[0]) == int(reached_p[0]) == 13
+    xs, xp = np.asarray(rs["pos"][:, 0]), np.asarray(rp["pos"][:, 0])
+    np.testing.assert_allclose(xs[:14], 0.02 * np.arange(14), atol=1e-6)  # same way there
+    np.testing.assert_allclose(xs[13:], 0.26, atol=1e-6)                # then at rest
+    assert xp[-1] == pytest.approx(1.0)                                 # on to the wall
+    # a tour stops only after its last waypoint
+    tour = jnp.array([[0.1, 0.0], [0.3, 0.0]])
+    rt, rr = follow_waypoints(pol, tour, 100, 0.05, jax.random.PRNGKey(0), 0.0,
+                              start=jnp.zeros(3), stop=True)
+    assert list(np.asarray(rr)) == [3, 13]
+    np.testing.assert_allclose(np.asarray(rt["pos"][13:, 0]), 0.26, atol=1e-6)

@@ -45,7 +45,11 @@ class EvalProtocol:
     Goals: ``goals`` of them, uniform in the arena shrunk by ``goal_range`` (bounded
     envs, ``goal_distance = None``), or at a distance uniform in ``goal_distance`` =
     ``(lo, hi)`` from the start in a uniform direction (unbounded envs); a planner run of
-    ``goal_steps`` steps at temperature ``plan_alpha``; arrival within ``radius``.
+    ``goal_steps`` steps at temperature ``plan_alpha``; arrival within ``radius``; after
+    arrival (``on_arrival``) the planner goes on planning to the goal (``plan``, so
+    ``goal_end`` asks the body to stay there under the planner) or, as Algorithm 2's
+    ``while not arrived``, gives the env's rest action while the body is within the
+    radius (``stop``).
     Coverage: ``coverage_skills`` random skills rolled out ``coverage_steps`` steps at
     ``coverage_alpha`` (0: deterministic), cells of side ``cell`` of the position plane.
     """
@@ -57,6 +61,7 @@ class EvalProtocol:
     radius: float = 0.05
     plan_alpha: float = 0.01
     rule: str = "direction"
+    on_arrival: str = "plan"
     coverage_skills: int = 64
     coverage_steps: int = 200
     coverage_alpha: float = 0.01
