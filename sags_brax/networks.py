@@ -13,7 +13,7 @@ import jax.numpy as jnp
 def elu(x: jax.Array) -> jax.Array:
     """ELU, ``x`` for ``x > 0`` else ``exp(x) - 1``, written with ``exp`` where
     ``jax.nn.elu`` uses ``expm1``: XLA's CPU backend vectorises ``exp`` but not ``expm1``,
-    and at the networks' shapes the activations were a sixth of a training iteration
+    and at the networks' shapes the ELU cost up to a sixth of a training iteration
     (``benchmarks/bench_activation.py``). The two differ by at most about 1e-7 (``exp(x) - 1``
     rounds where ``expm1`` does not, near 0), far below anything the learners resolve."""
     return jnp.where(x > 0, x, jnp.exp(jnp.where(x > 0, 0.0, x)) - 1.0)
