@@ -41,15 +41,16 @@ import json
 import math
 import os
 import sys
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
-from matplotlib.collections import LineCollection
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Rectangle
 
 from sags_brax import batched
 from sags_brax.errors import InputError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 FORMATS = ("png", "pdf")
 DPI = 100
@@ -90,7 +91,11 @@ def save(fig: Figure, path: str, formats=FORMATS, dpi: int = DPI) -> list[str]:
     return out
 
 
-def _figure(w: float, h: float) -> Figure:
+def _figure(w: float, h: float):
+    """A matplotlib ``Figure`` (imported here, not with the module: the CLI reads
+    ``FIGURE_KINDS`` when it builds its parser, and matplotlib costs 0.3 to 0.45 s)."""
+    from matplotlib.figure import Figure
+
     return Figure(figsize=(w, h), layout="constrained")
 
 
@@ -112,6 +117,8 @@ def _frame(ax, spec, title: str | None = None, points=()) -> None:
         ax.set_xlabel("step")
         ax.set_ylabel(names[0])
     elif spec.bounds is not None:
+        from matplotlib.patches import Rectangle
+
         lo, hi = ([float(v) for v in b] for b in spec.bounds)
         ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False,
                                lw=1.0, ec="0.3"))
@@ -189,6 +196,8 @@ def _target(ax, point, radius: float, color, lw: float = 1.5):
         ax.axhspan(point[0] - radius, point[0] + radius, color=color, alpha=0.15, lw=0)
         ax.axhline(point[0], color=color, lw=lw, ls="--")
     else:
+        from matplotlib.patches import Circle
+
         ax.add_patch(Circle((point[0], point[1]), radius, fill=False, ec=color, lw=lw))
 
 
@@ -460,6 +469,8 @@ def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
     fig = _figure(*SIZES["waypoints"])
     ax = fig.subplots()
     seg = np.stack([xy[:-1], xy[1:]], axis=1)
+    from matplotlib.collections import LineCollection
+
     lc = LineCollection(seg, cmap="viridis", lw=1.6)
     lc.set_array(np.arange(len(seg)))
     ax.add_collection(lc)

@@ -259,3 +259,16 @@ def test_on_arrival_choices_match_the_planner():
     from sags_brax import cli, planning
 
     assert cli.ON_ARRIVAL == planning.ON_ARRIVAL
+
+
+def test_building_the_parser_does_not_import_matplotlib():
+    """Every command builds the whole parser; matplotlib (0.3 to 0.45 s) is imported only
+    where something is drawn."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from sags_brax.cli import build_parser; build_parser(); "
+            "assert 'matplotlib' not in sys.modules, sorted(m for m in sys.modules "
+            "if m.startswith('matplotlib'))[:3]")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-500:]
