@@ -11,7 +11,7 @@ import numpy as np
 
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
-from sags_brax.planning import ATTENTION_RULES, ON_ARRIVAL, make_policy
+from sags_brax.planning import ATTENTION_RULES, make_policy
 from sags_brax.train import make_env, make_networks
 
 
@@ -112,9 +112,6 @@ class Agent:
         if rule not in ATTENTION_RULES:
             raise InputError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
-        if on_arrival not in ON_ARRIVAL:
-            raise InputError(f"unknown on_arrival {on_arrival!r}; allowed: "
-                             f"{', '.join(ON_ARRIVAL)}")
         radius = self.spec.protocol.radius if radius is None else radius
         check_run_args(steps=max_steps, alpha=alpha, radius=radius)
         if not self.spec.can_plan:

@@ -16,9 +16,6 @@ import sys
 
 from sags_brax.errors import InputError
 
-# sags_brax.planning.ON_ARRIVAL, spelled out so that the parser is built without JAX
-ON_ARRIVAL = ("plan", "stop")
-
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
 CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
@@ -103,6 +100,8 @@ def _config_epilog() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sags_brax.planning import ON_ARRIVAL  # loaded with the package anyway
+
     p = argparse.ArgumentParser(prog="sags-brax", description="SAGS skill discovery on "
                                 "Brax/MJX: train, evaluate, plan, render.")
     p.add_argument("--no-compile-cache", action="store_true", help="do not use JAX's "

@@ -255,12 +255,6 @@ def test_compile_cache_switch(monkeypatch, tmp_path):
         jax.config.update("jax_compilation_cache_dir", before)
 
 
-def test_on_arrival_choices_match_the_planner():
-    from sags_brax import cli, planning
-
-    assert cli.ON_ARRIVAL == planning.ON_ARRIVAL
-
-
 def test_building_the_parser_does_not_import_matplotlib():
     """Every command builds the whole parser; matplotlib (0.3 to 0.45 s) is imported only
     where something is drawn."""
