@@ -34,21 +34,21 @@ class _Kernels:
     agent: only its env and networks are used (through ``policy``); the parameters always
     come in as arguments."""
 
-    def __init__(self, ref):
+    def __init__(self, ref, structure=None):
         self.ref = ref
         self.traces = collections.Counter()  # traces per kernel (tracing MJX is slow)
+        self._parts = None if structure is None else _parts(structure)
+        self._programs: dict = {}
 
         def pol(pp, ep):
             return ref.policy(pp, ep)
 
-        @functools.partial(jax.jit, static_argnames=("steps",))
         def rollouts(pp, ep, w, keys, starts, alpha, random, steps):
             self.traces["rollouts"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s, random))(
                 w, keys, starts)
 
-        @functools.partial(jax.jit, static_argnames=("max_steps", "rule"))
         def plans(pp, ep, wps, keys, starts, radius, alpha, random, stop, max_steps, rule):
             self.traces["plans"] += 1
             p = pol(pp, ep)
@@ -64,7 +64,29 @@ class _Kernels:
         def encode(ep, feat):
             return pol(None, ep).latent_fn(feat)
 
-        self.rollouts, self.plans, self.field, self.encode = rollouts, plans, field, encode
+        if self._parts is None:
+            self.rollouts = jax.jit(rollouts, static_argnames=("steps",))
+            self.plans = jax.jit(plans, static_argnames=("max_steps", "rule"))
+        else:
+            self.rollouts = functools.partial(self._call, "rollouts", rollouts)
+            self.plans = functools.partial(self._call, "plans", plans)
+        self.field, self.encode = field, encode
+
+    def _call(self, name, fn, *args, **static):
+        """``fn(*args, **static)`` through its program compiled for these shapes and
+        statics, which warm runs load (``compile_cache.compiled``)."""
+        from sags_brax import compile_cache
+
+        shapes = tuple((a.shape, a.dtype, getattr(a, "weak_type", False),
+                        compile_cache.placement(a)) for a in jax.tree.leaves(args))
+        key = (name, tuple(sorted(static.items())), jax.tree.structure(args), shapes)
+        program = self._programs.get(key)
+        if program is None:
+            program = compile_cache.compiled(
+                fn, args, f"eval-{name}", self._parts,
+                (type(self.ref.env), type(self.ref)), static=static)
+            self._programs[key] = program
+        return program(*args)
 
 
 def _structure(agent):
@@ -88,8 +110,15 @@ def kernels(agent) -> _Kernels:
     if k is None or (key[0] == "agent" and k.ref is not agent):
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        k = _CACHE[key] = _Kernels(agent)
+        k = _CACHE[key] = _Kernels(agent, None if key[0] == "agent" else key)
     return k
+
+
+def _parts(structure) -> dict:
+    """What an eval program is built from, for ``compile_cache.program_key``."""
+    agent_cls, config, env_cls, opts = structure
+    return {"agent": agent_cls.__qualname__, "config": config.to_dict(),
+            "env": f"{env_cls.__module__}.{env_cls.__qualname__}", "opts": list(opts)}
 
 
 def _starts(agent, start, batch: int) -> jnp.ndarray:

@@ -29,11 +29,21 @@ DEFAULT_ITERATIONS = 250
 # Where stopping when done is on by default (sags_brax.stopping; docs/scale.md, "Stopping
 # when done": measured over training seeds on other goals). Elsewhere it is off.
 MEASURED_STOP_EVERY = {("amoeba", 8, "sags"): 5}
+# Q updates per iteration measured to be enough (docs/scale.md, "Fewer updates": 100 put
+# as many seeds at the bar, at the same iteration, as 200, in 0.63 of the time per
+# iteration). Everything else keeps the 200 the project's numbers were measured with.
+MEASURED_Q_UPDATES = {("amoeba", 8): 100}
+DEFAULT_Q_UPDATES = 200
 
 
 def default_iterations(env: str, skills: int) -> int:
     """The iterations an unset ``Config.iterations`` resolves to."""
     return MEASURED_ITERATIONS.get((env, skills), DEFAULT_ITERATIONS)
+
+
+def default_q_updates(env: str, skills: int) -> int:
+    """The Q updates per iteration an unset ``Config.q_updates`` resolves to."""
+    return MEASURED_Q_UPDATES.get((env, skills), DEFAULT_Q_UPDATES)
 
 
 def default_stop_every(env: str, skills: int, method: str) -> int:
@@ -126,7 +136,9 @@ class Config:
     lr: float = _f(1e-3, "Q-network learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
     weight_decay: float = _f(0.01, "AdamW weight decay (both networks)", lo=0.0, hi=1.0)
     batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
-    q_updates: int = _f(200, "Q updates per iteration", lo=0, hi=10**6)
+    q_updates: int | None = _f(None, "policy updates per iteration; unset: the number measured "
+                               "for the env and skill count (100 for Amoeba at 8 skills, "
+                               "else 200; config.default_q_updates)", lo=0, hi=10**6, kind=int)
     buffer_size: int = _f(32000, "replay buffer capacity in transitions (whole episodes)",
                           lo=1, hi=10**8)
     target_period: int = _f(100, "Q updates between hard target-network refreshes "
@@ -152,6 +164,8 @@ class Config:
             _check_field(f, getattr(self, f.name))
         if self.iterations is None:  # resolved once: to_dict() and run dirs hold the number
             object.__setattr__(self, "iterations", default_iterations(self.env, self.skills))
+        if self.q_updates is None:  # likewise
+            object.__setattr__(self, "q_updates", default_q_updates(self.env, self.skills))
         if self.stop_every is None:
             object.__setattr__(self, "stop_every",
                                default_stop_every(self.env, self.skills, self.method))
@@ -237,8 +251,8 @@ class Config:
         except ValueError as e:
             raise ConfigError(f"env: {e}") from None
         plain = Config().to_dict()
-        for k in ("iterations", "stop_every", *method_defaults("sags")):  # unset: resolved
-            plain.pop(k)                                    # for this env, skills, method
+        for k in ("iterations", "q_updates", "stop_every", *method_defaults("sags")):
+            plain.pop(k)  # unset: resolved for this env, skills, method
         return from_dict({**plain, **base, "env": env, **changes})
 
     # --- (de)serialisation ---

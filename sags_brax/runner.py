@@ -20,7 +20,7 @@ import jax
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from sags_brax import checkpoint, parallel
+from sags_brax import checkpoint, compile_cache, parallel
 from sags_brax.agents import make_learner
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
@@ -157,6 +157,10 @@ def train(config: Config, out: str | None = None, *, resume: bool = False, force
                          devices=devices)[0]
 
 
+# config fields the training programs do not read: the run's length and checkpointing
+RUN_ONLY = ("iterations", "stop_every", "checkpoint_every", "keep_checkpoints")
+
+
 class _Member:
     """One run's bookkeeping in the loop: its config, directory, log and writer."""
 
@@ -227,17 +231,30 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
 
         def step_fn(s):
             return jax.vmap(step)(s, hps)
+        init_args = ()
     else:
-        def init_fn():
-            return init(jax.random.PRNGKey(config.seed))
-        step_fn = step
+        init_fn, step_fn = init, step
+        init_args = (jax.random.PRNGKey(config.seed),)  # an argument: one program any seed
     if mesh is None:
-        state = jax.jit(init_fn)()
-        run_step = jax.jit(step_fn, donate_argnums=0)
+        # warm runs load both programs whole (sags_brax.compile_cache.compiled); what
+        # they are built from: the configs but for the run's length and checkpointing
+        # (a sweep's seeds and values are constants of its programs; a run's seed is not)
+        skip = RUN_ONLY if batched else RUN_ONLY + ("seed",)
+        parts = {"batched": batched, "configs": [
+            {k: v for k, v in c.to_dict().items() if k not in skip} for c in configs]}
+        # the step compiles (or loads) on the other core while init compiles and runs; its
+        # argument is init's result, whose types init's arguments determine
+        step_future = _background(
+            compile_cache.compiled, step_fn, lambda: (jax.eval_shape(init_fn, *init_args),),
+            "step", parts, (type(env),), None, 0, init_args)
+        state = compile_cache.compiled(init_fn, init_args, "init", parts,
+                                       (type(env),))(*init_args)
+        run_step = None  # the future's, once the state is final (after a resume's restore)
         shardings = None
     else:
-        shardings = parallel.state_shardings(jax.eval_shape(init_fn), mesh, members=batched)
-        state = jax.jit(init_fn, out_shardings=shardings)()
+        shardings = parallel.state_shardings(jax.eval_shape(init_fn, *init_args), mesh,
+                                             members=batched)
+        state = jax.jit(init_fn, out_shardings=shardings)(*init_args)
         m_sh = NamedSharding(mesh, P(parallel.AXIS) if batched else P())
         metric_sh = jax.tree.map(lambda _: m_sh, jax.eval_shape(step_fn, state)[1])
         run_step = jax.jit(step_fn, donate_argnums=0, out_shardings=(shardings, metric_sh))
@@ -273,6 +290,12 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     warm = None  # a run that checks needs the eval's kernels mid-run: compile them early
     if main and stop_every and os.environ.get("SAGS_BRAX_WARM_EVAL", "1") != "0":
         warm = _warm_eval(config, env, initial)
+    if run_step is None:
+        run_step = step_future.result()
+        if start_iter and _types(state) != _types(jax.eval_shape(init_fn, *init_args)):
+            # a restored state of other types than init's (jit would retrace for it)
+            run_step = compile_cache.compiled(step_fn, (state,), "step", parts, (type(env),),
+                                              donate_argnums=0)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -366,6 +389,20 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             _print_summary(agent, done, steps_per_iter, train_wall, int(ms.bad_episodes))
         agents.append(agent)
     return agents
+
+
+def _background(fn, *args):
+    """``fn(*args)`` in a thread: a future (its ``result()`` re-raises what it raised)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(1, thread_name_prefix="sags-compile")
+    future = pool.submit(fn, *args)
+    pool.shutdown(wait=False)
+    return future
+
+
+def _types(tree):
+    return jax.tree.structure(tree), [str(jax.typeof(x)) for x in jax.tree.leaves(tree)]
 
 
 def _warm_eval(config: Config, env, initial):

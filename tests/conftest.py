@@ -24,6 +24,9 @@ def pytest_configure(config):
 
     path = os.environ.get("SAGS_BRAX_TEST_CACHE") or tempfile.mkdtemp(prefix="sags-jit-")
     os.environ.setdefault("SAGS_BRAX_CACHE", path)  # the CLI's main() uses the same one
+    # but not our executables: tests that count traces must not depend on what an earlier
+    # test left on disk (tests/test_compile_cache.py turns them on where they are tested)
+    os.environ.setdefault("SAGS_BRAX_EXECUTABLES", "0")
     compile_cache.enable(path)
 
 

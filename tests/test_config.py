@@ -75,3 +75,21 @@ def test_unset_iterations_follow_the_measured_schedule():
     assert Config(iterations=7).iterations == 7
     assert Config().to_dict()["iterations"] == 50  # run directories hold the number
     assert REPRODUCE_ITERATIONS == 250  # results/REPORT.md's schedule
+
+
+def test_unset_q_updates_follow_the_measured_number():
+    from sags_brax.commands.reproduce import report_fields
+    from sags_brax.config import Config
+
+    assert Config().q_updates == 100 and Config().to_dict()["q_updates"] == 100
+    assert Config(skills=2).q_updates == Config.for_env("planar").q_updates == 200
+    assert Config.for_env("amoeba", skills=2).q_updates == 200
+    assert Config(q_updates=7).q_updates == 7 and Config(q_updates=0).q_updates == 0
+    assert Config.for_env("ant").q_updates == 512  # the suite's own default
+    # results/REPORT.md's runs keep 250 iterations of 200 updates at every skill count
+    cfg = Config.for_env("amoeba", **{k: v for k, v in report_fields("amoeba").items()
+                                      if k != "env"})
+    assert (cfg.iterations, cfg.q_updates, cfg.stop_every) == (250, 200, 0)
+    assert cfg.replace(skills=2).q_updates == 200
+    assert report_fields("amoeba", overrides={"q_updates": 9})["q_updates"] == 9
+    assert "q_updates" not in report_fields("ant")  # the suite's 512 stands

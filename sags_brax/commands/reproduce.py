@@ -31,6 +31,7 @@ from sags_brax.commands.reproduce_report import table, write_report  # noqa: F40
 DEFAULT_SKILLS = (2, 8)
 RUNS_DIR = os.path.join("runs", "reproduce")
 REPRODUCE_ITERATIONS = 250  # the schedule results/REPORT.md was measured with
+REPRODUCE_Q_UPDATES = {"amoeba": 200}  # and its Q updates per iteration, at every n
 SWEEP_ALPHAS = (0.0, 0.01, 0.25)
 
 
@@ -195,6 +196,20 @@ def _finished_run(run_dir: str, config):
     return agent
 
 
+def report_fields(env: str, iterations=None, overrides=None) -> dict:
+    """The config fields every run of the report sets: ``overrides``, then the report's
+    schedule (its numbers were measured at 250 iterations of 200 Q updates), not the
+    shorter defaults measured since, and no stopping when done."""
+    fields = {**(overrides or {}), "env": env}
+    if iterations is not None:
+        fields["iterations"] = iterations
+    fields.setdefault("iterations", REPRODUCE_ITERATIONS)
+    if env in REPRODUCE_Q_UPDATES:
+        fields.setdefault("q_updates", REPRODUCE_Q_UPDATES[env])
+    fields.setdefault("stop_every", 0)
+    return fields
+
+
 def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overrides=None,
               out="results", runs_dir=RUNS_DIR, reuse=False,
               figures=True, formats=("png", "pdf"), progress=True, argv=None) -> dict:
@@ -206,13 +221,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
     from sags_brax.config import Config
 
     clock = _Clock()
-    fields = dict(overrides or {})
-    fields["env"] = env
-    # the report's schedule (its numbers were measured at 250), not the shorter default
-    if iterations is not None:
-        fields["iterations"] = iterations
-    fields.setdefault("iterations", REPRODUCE_ITERATIONS)
-    fields.setdefault("stop_every", 0)  # and all of them: no stopping when done
+    fields = report_fields(env, iterations, overrides)
     base = Config.for_env(env, **{k: v for k, v in fields.items() if k != "env"})
     fig_dir = os.path.join(out, "figures")
     res = {"argv": argv, "seeds": list(seeds), "skills": list(skills), "config": base.to_dict(),
