@@ -10,7 +10,9 @@ Rollouts return records (``sags_brax.planning``): dicts of numpy arrays ``obs``,
 (the encoder's features), ``pos`` (the position plane of ``env.spec``) and, for envs that
 can be filmed, ``qpos``, each ``[B, steps + 1, ...]``. Kernels are shared by all agents of
 the same structure (config but for seed and iterations, env class and options), so a
-second seed's agent compiles nothing new.
+second seed's agent compiles nothing new; with the command line's cache on, a pure-jnp
+env's rollouts and plans go through ``compile_cache.compiled``, so that a warm process
+loads them compiled.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sags_brax import compile_cache
 from sags_brax.errors import InputError
 from sags_brax.planning import ON_ARRIVAL, follow_waypoints, skill_rollout
 
@@ -37,7 +40,8 @@ class _Kernels:
     def __init__(self, ref, structure=None):
         self.ref = ref
         self.traces = collections.Counter()  # traces per kernel (tracing MJX is slow)
-        self._parts = None if structure is None else _parts(structure)
+        keep = structure is not None and compile_cache.keeps(ref.env)
+        self._parts = _parts(structure) if keep else None  # None: plain jit
         self._programs: dict = {}
 
         def pol(pp, ep):
@@ -75,8 +79,6 @@ class _Kernels:
     def _call(self, name, fn, *args, **static):
         """``fn(*args, **static)`` through its program compiled for these shapes and
         statics, which warm runs load (``compile_cache.compiled``)."""
-        from sags_brax import compile_cache
-
         shapes = tuple((a.shape, a.dtype, getattr(a, "weak_type", False),
                         compile_cache.placement(a)) for a in jax.tree.leaves(args))
         key = (name, tuple(sorted(static.items())), jax.tree.structure(args), shapes)
@@ -84,7 +86,7 @@ class _Kernels:
         if program is None:
             program = compile_cache.compiled(
                 fn, args, f"eval-{name}", self._parts,
-                (type(self.ref.env), type(self.ref)), static=static)
+                (*compile_cache.env_classes(self.ref.env), type(self.ref)), static=static)
             self._programs[key] = program
         return program(*args)
 

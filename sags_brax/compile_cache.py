@@ -101,6 +101,36 @@ def _package_source() -> str:
     return _package_digest
 
 
+# Env backends whose programs are kept: pure jnp. A kept MJX program (Ant's training step)
+# loaded and then crashed the process (SIGSEGV) on its first run here, so MJX envs stay
+# with JAX's cache alone.
+KEPT_BACKENDS = ("kinematic", "jnp")
+
+
+def keeps(env) -> bool:
+    """Whether ``compiled`` may keep and load programs of ``env`` (its backend, and those
+    of the envs it wraps, in ``KEPT_BACKENDS``)."""
+    for _ in range(8):
+        if env is None or isinstance(env, str):
+            return True
+        if getattr(env, "backend", None) not in KEPT_BACKENDS:
+            return False
+        env = getattr(env, "_env", None) or getattr(env, "env", None)
+    return False
+
+
+def env_classes(env) -> tuple:
+    """The classes whose source an env's programs are built from: its own and, through
+    wrappers (``_env`` as in ``SuiteEnv``, ``env`` as in Brax's), the wrapped envs'."""
+    classes = []
+    for _ in range(8):
+        if env is None or isinstance(env, str):
+            break
+        classes.append(type(env))
+        env = getattr(env, "_env", None) or getattr(env, "env", None)
+    return tuple(classes)
+
+
 def _class_files(classes) -> list[str]:
     files = []
     for c in classes:
@@ -169,15 +199,16 @@ def program_key(name: str, parts, args, classes=()) -> str:
 
 
 def compiled(fn, args, name: str, parts, classes=(), static=None, donate_argnums=(),
-             key_args=None):
+             key_args=None, keep=True):
     """``jax.jit(fn, donate_argnums=...)`` compiled for ``args`` and the static arguments
     ``static`` (by name): a function of ``args`` alone. Loaded from the executables
     directory when ``program_key`` finds it there; else lowered, compiled and kept.
     ``args`` may be a function that returns them (called only to compile), with
     ``key_args`` what determines their types for the key (e.g. the init's arguments for
     the step, whose argument is the init's result).
-    Without ``enable`` (or after ``disable_executables``), or for arguments spread over
-    several devices (kept to single-device programs), it is the jitted ``fn``.
+    Without ``enable`` (or after ``disable_executables``), with ``keep`` False (an env
+    that ``keeps`` refuses), or for arguments spread over several devices (kept to
+    single-device programs), it is the jitted ``fn``.
     A file that cannot be read is compiled anew; one that cannot be written is skipped.
 
     The program is compiled under a name of its own key (``step_<key>``, where JAX's
@@ -190,7 +221,8 @@ def compiled(fn, args, name: str, parts, classes=(), static=None, donate_argnums
 
     static = static or {}
     jitted = jax.jit(fn, donate_argnums=donate_argnums, static_argnames=tuple(static))
-    if _exec_dir is None or _spread(jax.tree.leaves(args if key_args is None else key_args)):
+    if not keep or _exec_dir is None or _spread(
+            jax.tree.leaves(args if key_args is None else key_args)):
         # compiled at the first call, as any jit
         return functools.partial(jitted, **static) if static else jitted
     from jax.experimental import serialize_executable

@@ -29,9 +29,9 @@ DEFAULT_ITERATIONS = 250
 # Where stopping when done is on by default (sags_brax.stopping; docs/scale.md, "Stopping
 # when done": measured over training seeds on other goals). Elsewhere it is off.
 MEASURED_STOP_EVERY = {("amoeba", 8, "sags"): 5}
-# Q updates per iteration measured to be enough (docs/scale.md, "Fewer updates": 100 put
-# as many seeds at the bar, at the same iteration, as 200, in 0.63 of the time per
-# iteration). Everything else keeps the 200 the project's numbers were measured with.
+# Q updates per iteration measured to be enough (docs/scale.md, "Half the Q updates": 100
+# put as many of 32 training seeds at the bar per iteration as 200, at 0.62 of the time
+# per iteration). Everything else keeps the 200 the project's numbers were measured with.
 MEASURED_Q_UPDATES = {("amoeba", 8): 100}
 DEFAULT_Q_UPDATES = 200
 

@@ -236,19 +236,21 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         init_fn, step_fn = init, step
         init_args = (jax.random.PRNGKey(config.seed),)  # an argument: one program any seed
     if mesh is None:
-        # warm runs load both programs whole (sags_brax.compile_cache.compiled); what
-        # they are built from: the configs but for the run's length and checkpointing
+        # warm runs load both programs whole (sags_brax.compile_cache.compiled: pure-jnp
+        # envs); what they are built from: the configs but for the run's length and
+        # checkpointing
         # (a sweep's seeds and values are constants of its programs; a run's seed is not)
         skip = RUN_ONLY if batched else RUN_ONLY + ("seed",)
         parts = {"batched": batched, "configs": [
             {k: v for k, v in c.to_dict().items() if k not in skip} for c in configs]}
         # the step compiles (or loads) on the other core while init compiles and runs; its
         # argument is init's result, whose types init's arguments determine
+        classes, keep = compile_cache.env_classes(env), compile_cache.keeps(env)
         step_future = _background(
             compile_cache.compiled, step_fn, lambda: (jax.eval_shape(init_fn, *init_args),),
-            "step", parts, (type(env),), None, 0, init_args)
-        state = compile_cache.compiled(init_fn, init_args, "init", parts,
-                                       (type(env),))(*init_args)
+            "step", parts, classes, None, 0, init_args, keep)
+        state = compile_cache.compiled(init_fn, init_args, "init", parts, classes,
+                                       keep=keep)(*init_args)
         run_step = None  # the future's, once the state is final (after a resume's restore)
         shardings = None
     else:
@@ -294,8 +296,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         run_step = step_future.result()
         if start_iter and _types(state) != _types(jax.eval_shape(init_fn, *init_args)):
             # a restored state of other types than init's (jit would retrace for it)
-            run_step = compile_cache.compiled(step_fn, (state,), "step", parts, (type(env),),
-                                              donate_argnums=0)
+            run_step = compile_cache.compiled(step_fn, (state,), "step", parts, classes,
+                                              donate_argnums=0, keep=keep)
     bar = None
     if progress:
         from tqdm import tqdm

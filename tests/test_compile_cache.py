@@ -196,3 +196,27 @@ def test_a_program_loads_onto_its_device_among_several(tmp_path):
         assert r.returncode == 0, r.stderr[-2000:]
     assert outs[0].stdout.split() == ["2", "1", "[0.0,", "2.0,", "6.0,", "12.0]"]
     assert outs[1].stdout.split() == ["2", "0", "[0.0,", "2.0,", "6.0,", "12.0]"]  # loaded
+
+
+def test_which_envs_are_kept_and_what_their_key_reads():
+    import brax.envs.ant
+
+    import sags_brax
+    from sags_brax.envs.amoeba import Amoeba
+    from sags_brax.envs.suite import SuiteEnv
+
+    assert compile_cache.env_classes(sags_brax.make("amoeba")) == (Amoeba,)
+    assert compile_cache.env_classes(sags_brax.make("ant")) == (SuiteEnv, brax.envs.ant.Ant)
+    # only pure-jnp envs' programs are kept (a kept MJX step crashed when loaded)
+    assert compile_cache.keeps(sags_brax.make("amoeba"))
+    assert not compile_cache.keeps(sags_brax.make("ant"))
+    assert not compile_cache.keeps(sags_brax.make("planar"))
+
+
+def test_a_numpy_argument_keys_as_on_the_default_device():
+    """jit puts a numpy argument on the default device, and a compiled program takes it:
+    the same key (a host copy of the initial networks and device arrays share kernels)."""
+    host = np.zeros(3, np.float32)
+    assert compile_cache.placement(host) == compile_cache.placement(jnp.asarray(host))
+    assert compile_cache.program_key("p", {}, (host,)) == \
+        compile_cache.program_key("p", {}, (jnp.asarray(host),))
