@@ -80,9 +80,6 @@ def disable_executables() -> None:
     _exec_dir = None
 
 
-_package_digest: str | None = None
-
-
 def _source_digest(files) -> str:
     h = hashlib.sha256()
     for f in sorted(set(files)):
@@ -92,13 +89,12 @@ def _source_digest(files) -> str:
     return h.hexdigest()
 
 
+@functools.cache
 def _package_source() -> str:
-    global _package_digest
-    if _package_digest is None:  # once a process: the package does not change under it
-        root = os.path.dirname(os.path.abspath(__file__))
-        _package_digest = _source_digest(
-            os.path.join(d, f) for d, _, fs in os.walk(root) for f in fs if f.endswith(".py"))
-    return _package_digest
+    """The digest of sags_brax's source (once a process: it does not change under it)."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    return _source_digest(
+        os.path.join(d, f) for d, _, fs in os.walk(root) for f in fs if f.endswith(".py"))
 
 
 # Env backends whose programs are kept: pure jnp. A kept MJX program (Ant's training step)
@@ -107,28 +103,25 @@ def _package_source() -> str:
 KEPT_BACKENDS = ("kinematic", "jnp")
 
 
-def keeps(env) -> bool:
-    """Whether ``compiled`` may keep and load programs of ``env`` (its backend, and those
-    of the envs it wraps, in ``KEPT_BACKENDS``)."""
-    for _ in range(8):
-        if env is None or isinstance(env, str):
-            return True
-        if getattr(env, "backend", None) not in KEPT_BACKENDS:
-            return False
+def _chain(env) -> list:
+    """``env`` and the envs it wraps (``_env`` as in ``SuiteEnv``, ``env`` as in Brax's)."""
+    chain = []
+    while env is not None and not isinstance(env, str) and len(chain) < 8:
+        chain.append(env)
         env = getattr(env, "_env", None) or getattr(env, "env", None)
-    return False
+    return chain
+
+
+def keeps(env) -> bool:
+    """Whether ``compiled`` may keep and load programs of ``env``: its backend and those
+    of the envs it wraps in ``KEPT_BACKENDS``."""
+    return all(getattr(e, "backend", None) in KEPT_BACKENDS for e in _chain(env))
 
 
 def env_classes(env) -> tuple:
-    """The classes whose source an env's programs are built from: its own and, through
-    wrappers (``_env`` as in ``SuiteEnv``, ``env`` as in Brax's), the wrapped envs'."""
-    classes = []
-    for _ in range(8):
-        if env is None or isinstance(env, str):
-            break
-        classes.append(type(env))
-        env = getattr(env, "_env", None) or getattr(env, "env", None)
-    return tuple(classes)
+    """The classes whose source an env's programs are built from: its own and the wrapped
+    envs'."""
+    return tuple(type(e) for e in _chain(env))
 
 
 def _class_files(classes) -> list[str]:
@@ -144,6 +137,7 @@ def _class_files(classes) -> list[str]:
     return files
 
 
+@functools.cache
 def _cpu() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
@@ -172,24 +166,30 @@ def _spread(leaves) -> bool:
     return any(isinstance(x, jax.Array) and len(x.sharding.device_set) > 1 for x in leaves)
 
 
-def program_key(name: str, parts, args, classes=()) -> str:
-    """The cache key of program ``name`` for ``args``: a digest of ``parts`` (what the
-    caller's program is built from, JSON-able), the arguments' types, devices and tree,
-    the source of sags_brax and of ``classes`` (and their bases), the libraries'
-    versions, JAX's numerics flags, ``XLA_FLAGS``, the devices and the CPU."""
+@functools.cache
+def _versions() -> dict:
+    """The libraries' versions (read once a process: installs do not change under it)."""
     import importlib.metadata as md
 
-    import jax
-
-    leaves, tree = jax.tree.flatten(args)
     versions = {}
     for lib in _LIBS:
         try:
             versions[lib] = md.version(lib)
         except md.PackageNotFoundError:
             versions[lib] = None
+    return versions
+
+
+def program_key(name: str, parts, args, classes=()) -> str:
+    """The cache key of program ``name`` for ``args``: a digest of ``parts`` (what the
+    caller's program is built from, JSON-able), the arguments' types, devices and tree,
+    the source of sags_brax and of ``classes`` (and their bases), the libraries'
+    versions, JAX's numerics flags, ``XLA_FLAGS``, the devices and the CPU."""
+    import jax
+
+    leaves, tree = jax.tree.flatten(args)
     doc = {"name": name, "parts": parts, "tree": str(tree),
-           "args": [f"{jax.typeof(x)} {placement(x)}" for x in leaves], "versions": versions,
+           "args": [f"{jax.typeof(x)} {placement(x)}" for x in leaves], "versions": _versions(),
            "flags": {f: str(getattr(jax.config, f, None)) for f in _JAX_FLAGS},
            "xla_flags": os.environ.get("XLA_FLAGS", ""),
            "devices": [f"{d.platform}:{d.device_kind}" for d in jax.devices()],
