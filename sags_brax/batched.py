@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +31,7 @@ from sags_brax.planning import ON_ARRIVAL, follow_waypoints, skill_rollout
 
 _CACHE: dict = {}
 _CACHE_SIZE = 8
+_LOCK = threading.RLock()
 
 
 class _Kernels:
@@ -84,10 +86,14 @@ class _Kernels:
         key = (name, tuple(sorted(static.items())), jax.tree.structure(args), shapes)
         program = self._programs.get(key)
         if program is None:
-            program = compile_cache.compiled(
-                fn, args, f"eval-{name}", self._parts,
-                (*compile_cache.env_classes(self.ref.env), type(self.ref)), static=static)
-            self._programs[key] = program
+            with _LOCK:  # threads evaluating agents at once (a sweep) compile it once
+                program = self._programs.get(key)
+                if program is None:
+                    program = compile_cache.compiled(
+                        fn, args, f"eval-{name}", self._parts,
+                        (*compile_cache.env_classes(self.ref.env), type(self.ref)),
+                        static=static)
+                    self._programs[key] = program
         return program(*args)
 
 
@@ -108,12 +114,13 @@ def kernels(agent) -> _Kernels:
         hash(key)
     except TypeError:  # an env with unhashable options: no sharing
         key = ("agent", id(agent))
-    k = _CACHE.get(key)
-    if k is None or (key[0] == "agent" and k.ref is not agent):
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        k = _CACHE[key] = _Kernels(agent, None if key[0] == "agent" else key)
-    return k
+    with _LOCK:
+        k = _CACHE.get(key)
+        if k is None or (key[0] == "agent" and k.ref is not agent):
+            if len(_CACHE) >= _CACHE_SIZE:
+                _CACHE.pop(next(iter(_CACHE)))
+            k = _CACHE[key] = _Kernels(agent, None if key[0] == "agent" else key)
+        return k
 
 
 def _parts(structure) -> dict:

@@ -171,6 +171,8 @@ class _Member:
         self.log: list[dict] = []
         self.wall_before = 0.0
         self.error: str | None = None
+        self.stopped_at: int | None = None  # where the stopping rule stopped it
+        self.final = None  # its state from then on (the sweep's program goes on)
         self.writer = None
         if self.write:
             try:
@@ -286,12 +288,13 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             mem.wall_before = mem.log[-1]["wall_time"] if mem.log else 0.0
 
     steps_per_iter = config.num_envs * config.episode_length
-    # Stopping when done (sags_brax.stopping): single runs in one process only; a sweep's
-    # members and a multi-process run go to their iterations.
-    stop_every = config.stop_every if not batched and jax.process_count() == 1 else 0
+    # Stopping when done (sags_brax.stopping), one process only (a multi-process run goes
+    # to its iterations): a sweep's member stops where its single run would, and keeps
+    # that state while the others go on; the program ends when every member has stopped
+    stop_every = config.stop_every if jax.process_count() == 1 else 0
     warm = None  # a run that checks needs the eval's kernels mid-run: compile them early
     if main and stop_every and os.environ.get("SAGS_BRAX_WARM_EVAL", "1") != "0":
-        warm = _warm_eval(config, env, initial)
+        warm = _warm_eval(config, env, member_state(initial, 0))
     if run_step is None:
         run_step = step_future.result()
         if start_iter and _types(state) != _types(jax.eval_shape(init_fn, *init_args)):
@@ -307,28 +310,26 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         bar = None if not main else tqdm(total=config.iterations, initial=start_iter,
                                          unit="it", file=sys.stderr, dynamic_ncols=True,
                                          desc=desc)
-    stopped_at = None
     t0 = time.time()
     t_last = t0
     try:
         for it in range(start_iter + 1, config.iterations + 1):
             state, m = run_step(state)
             m = parallel.to_host(m)
+            live = [k for k, mem in enumerate(members)
+                    if not mem.error and mem.stopped_at is None]
+            val = {}
             if checks_at(config.env, it, stop_every) and it < config.iterations:
                 if warm is not None:
                     warm.join()
-                val = _validate(config, env, learner, state, mesh)
-                m.update({f"val_{k}": v for k, v in val.items() if k != "passed"})
-                if val["passed"]:
-                    stopped_at = it
+                val = _validate(members, live, env, learner, state, mesh, batched)
             now = time.time()
-            due = it % config.checkpoint_every == 0 or it == config.iterations \
-                or stopped_at == it
+            passed = {k for k, v in val.items() if v["passed"]}
+            due = it % config.checkpoint_every == 0 or it == config.iterations or bool(passed)
             host = parallel.to_host(state) if due and mesh is not None else state
             shown = []
-            for k, mem in enumerate(members):
-                if mem.error:
-                    continue
+            for k in live:
+                mem = members[k]
                 mk = {n: float(v[k] if batched else v) for n, v in m.items()}
                 try:
                     _check_divergence(mk, it)
@@ -338,14 +339,21 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                     mem.error = str(e)
                     print(f"{mem.name}: {e}; the other members go on", file=sys.stderr)
                     continue
+                if k in val:
+                    mk.update({f"val_{n}": v for n, v in val[k].items() if n != "passed"})
                 mem.record(it, mk, now - t0, steps_per_iter)
                 shown.append(mk)
-                if mem.write and due:
+                if mem.write and (it % config.checkpoint_every == 0
+                                  or it == config.iterations or k in passed):
                     checkpoint.save(mem.out, it, member_state(host, k), config.keep_checkpoints)
-            if not shown:
+                if k in passed:
+                    mem.stopped_at = it
+                    # indexing copies: the state the program goes on with is donated
+                    mem.final = member_state(host, k) if batched else None
+            if not shown and not any(mem.stopped_at is not None for mem in members):
                 raise DivergenceError(f"training diverged at iteration {it} in every member")
-            if bar is not None:
-                sps = steps_per_iter * len(members) / max(now - t_last, 1e-9)
+            if bar is not None and shown:
+                sps = steps_per_iter * len(shown) / max(now - t_last, 1e-9)
                 mean = {n: sum(x[n] for x in shown) / len(shown)
                         for n in ("log_q", "reward", "entropy") if n in shown[0]}
                 bar.set_postfix(sps=f"{sps:,.0f}", **({"log_q": f"{mean['log_q']:.3f}"}
@@ -354,7 +362,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                                 refresh=False)
                 bar.update(1)
             t_last = now
-            if stopped_at is not None:
+            if all(mem.error or mem.stopped_at is not None for mem in members):
                 break
     finally:
         if bar is not None:
@@ -362,35 +370,59 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         for mem in members:
             if mem.writer is not None:
                 mem.writer.close()
-    if stopped_at is not None and main and progress:
-        print(f"stopped at iteration {stopped_at} of {config.iterations}: the {config.env} "
-              f"stopping rule is met on validation goals (checked every "
-              f"{config.stop_every}; sags_brax.stopping)", file=sys.stderr)
+    stopped = [mem.stopped_at for mem in members if mem.stopped_at is not None]
+    if stopped and main and progress:
+        where = (f"iteration {stopped[0]}" if not batched else
+                 f"iterations {', '.join(map(str, stopped))} ({len(stopped)} of "
+                 f"{len(members)} members)")
+        print(f"stopped at {where} of {config.iterations}: the {config.env} stopping rule "
+              f"is met on validation goals (checked every {config.stop_every}; "
+              "sags_brax.stopping)", file=sys.stderr)
 
     if warm is not None:
         warm.join()
-    agents = []
+    agents, dones, walls = [], [], []
     state = parallel.to_host(state) if mesh is not None else state
     for k, mem in enumerate(members):
-        cfg = mem.config
-        ms = member_state(state, k)
-        agent = Agent(cfg, learner.policy_params(ms.agent), ms.enc_params, env)
+        ms = member_state(state, k) if mem.final is None else mem.final
+        agent = Agent(mem.config, learner.policy_params(ms.agent), ms.enc_params, env)
         agent.metrics, agent.eval, agent.error = mem.log, None, mem.error
-        train_wall = mem.log[-1]["wall_time"] if mem.log else 0.0
-        done = mem.log[-1]["iteration"] if mem.log else start_iter
-        if evaluate_at_end and not mem.error and main:
-            ev = evaluate(agent, seed=cfg.seed + 1000 if eval_seed is None else eval_seed,
-                          initial=member_state(initial, k))
-            ev.update(env_steps=done * steps_per_iter, train_wall_time=train_wall,
-                      iterations=done, stopped_early=stopped_at is not None)
-            agent.eval = ev
-            if mem.write:
-                checkpoint.atomic_write(os.path.join(mem.out, "eval.json"),
-                                        json.dumps(ev, indent=2).encode())
-        if progress and not batched and main:
-            _print_summary(agent, done, steps_per_iter, train_wall, int(ms.bad_episodes))
         agents.append(agent)
+        walls.append(mem.log[-1]["wall_time"] if mem.log else 0.0)
+        dones.append(mem.log[-1]["iteration"] if mem.log else start_iter)
+
+    def final_eval(k):
+        cfg = members[k].config
+        ev = evaluate(agents[k], seed=cfg.seed + 1000 if eval_seed is None else eval_seed,
+                      initial=member_state(initial, k))
+        ev.update(env_steps=dones[k] * steps_per_iter, train_wall_time=walls[k],
+                  iterations=dones[k], stopped_early=members[k].stopped_at is not None)
+        return ev
+
+    todo = [k for k, mem in enumerate(members) if not mem.error] \
+        if evaluate_at_end and main else []
+    for k, ev in zip(todo, _threaded(final_eval, todo), strict=True):
+        agents[k].eval = ev
+        if members[k].write:
+            checkpoint.atomic_write(os.path.join(members[k].out, "eval.json"),
+                                    json.dumps(ev, indent=2).encode())
+    if progress and not batched and main:
+        _print_summary(agents[0], dones[0], steps_per_iter, walls[0],
+                       int(member_state(state, 0).bad_episodes))
     return agents
+
+
+def _threaded(fn, items: list) -> list:
+    """``[fn(x) for x in items]``, on one thread per core: a sweep's evals are many small
+    programs, which two threads ran in 0.56 to 0.64 of the time on 2 cores (the same
+    numbers; ``batched`` compiles each kernel once, under a lock)."""
+    if len(items) < 2:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(len(items), os.cpu_count() or 1),
+                            thread_name_prefix="sags-eval") as pool:
+        return list(pool.map(fn, items))
 
 
 def _background(fn, *args):
@@ -429,14 +461,20 @@ def _warm_eval(config: Config, env, initial):
     return t
 
 
-def _validate(config: Config, env, learner, state, mesh) -> dict:
-    """The stopping rule's validation eval of the state's agent (``stopping.validate``)."""
+def _validate(members, ks, env, learner, state, mesh, batched) -> dict:
+    """``{k: validation}``: the stopping rule's validation eval (``stopping.validate``) of
+    members ``ks``' agents in the state."""
     from sags_brax.agent import Agent
     from sags_brax.stopping import validate
 
     params = (learner.policy_params(state.agent), state.enc_params)
-    pp, ep = params if mesh is None else parallel.to_host(params)
-    return validate(Agent(config, pp, ep, env))
+    params = params if mesh is None else parallel.to_host(params)
+
+    def one(k):
+        pp, ep = jax.tree.map(lambda x: x[k], params) if batched else params
+        return validate(Agent(members[k].config, pp, ep, env))
+
+    return dict(zip(ks, _threaded(one, ks), strict=True))
 
 
 def _print_summary(agent, iterations: int, steps_per_iter: int, train_wall: float,

@@ -10,9 +10,11 @@ branches, so one program serves every member. ``out`` then holds::
     summary.json, summary.md   each member's eval, and mean / spread per grid point
     <member>/                  a normal run directory (loadable, evaluable, resumable)
 
-A member is named by its grid values and seed, e.g. ``lr0.001_seed3``. Every member runs
-all of ``config.iterations``: stopping when done (``config.stop_every``,
-``sags_brax.stopping``) is a rule of single runs, so members get ``stop_every = 0``.
+A member is named by its grid values and seed, e.g. ``lr0.001_seed3``. Where the config
+stops when done (``config.stop_every``, ``sags_brax.stopping``), each member stops where
+its single run would: it keeps the state of its first passing check while the program
+goes on with the others, and the program ends when every member has stopped (or at
+``config.iterations``). ``stop_every=0`` runs every member to the end.
 """
 
 from __future__ import annotations
@@ -72,8 +74,7 @@ def members(config: Config, seeds: int = 1, grid: dict | None = None):
     keys = list(grid)
     for combo in itertools.product(*(grid[k] for k in keys)):
         for s in range(seeds):
-            # stop_every 0: every member runs its iterations (stopping is per single run)
-            changes = dict(zip(keys, combo, strict=True), seed=config.seed + s, stop_every=0)
+            changes = dict(zip(keys, combo, strict=True), seed=config.seed + s)
             try:
                 cfg = config.replace(**changes)
             except ConfigError as e:

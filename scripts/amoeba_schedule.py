@@ -56,7 +56,7 @@ def main() -> None:
     over = dict(parse_override(t) for t in args.set)
     cfg = sags_brax.Config.for_env("amoeba", skills=args.skills, seed=args.seed,
                                    iterations=args.iterations, checkpoint_every=args.every,
-                                   keep_checkpoints=1000, **over)
+                                   keep_checkpoints=1000, **{"stop_every": 0, **over})
     import jax
 
     devices = max(d for d in range(1, jax.device_count() + 1) if args.seeds % d == 0)

@@ -3,6 +3,7 @@
 import json
 import os
 
+import jax
 import pytest
 from conftest import tiny_config
 
@@ -79,11 +80,39 @@ def test_checks_start_at_the_first_check():
     assert not any(stopping.checks_at("amoeba", i, 0) for i in range(1, 51))
 
 
-def test_sweep_members_run_every_iteration(tmp_path, monkeypatch):
-    monkeypatch.setattr(stopping, "validate", lambda agent: pytest.fail("no check in sweeps"))
-    names, agents = sags_brax.sweep(tiny_config(iterations=3, stop_every=1), str(tmp_path / "s"),
-                                    seeds=2, progress=False, evaluate_at_end=False)
-    assert all(len(a.metrics) == 3 and a.config.stop_every == 0 for a in agents)
+def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
+    """Each member stops at its own first passing check and keeps that state while the
+    others go on; the program ends when the last has stopped or at the ceiling."""
+    import numpy as np
+
+    need = {7: 1, 8: 2, 9: 99}  # seed -> the check that passes (9: none)
+    calls = dict.fromkeys(need, 0)
+
+    def fake(agent):
+        calls[agent.config.seed] += 1
+        return {"goal_hit": 1.0, "goal_end": 1.0, "goal_steps": 30.0, "coverage": 0.8,
+                "passed": calls[agent.config.seed] >= need[agent.config.seed]}
+
+    monkeypatch.setattr(stopping, "validate", fake)
+    out = str(tmp_path / "s")
+    names, agents = sags_brax.sweep(tiny_config(iterations=36, stop_every=2, seed=7,
+                                                checkpoint_every=100),
+                                    out, seeds=3, progress=False)
+    assert calls == {7: 1, 8: 2, 9: 3}                      # checks at 30, 32, 34
+    assert [len(a.metrics) for a in agents] == [30, 32, 36]
+    assert [a.eval["iterations"] for a in agents] == [30, 32, 36]
+    assert [a.eval["stopped_early"] for a in agents] == [True, True, False]
+    assert all(a.config.stop_every == 2 for a in agents)
+    # a stopped member is the state it stopped with (its checkpoint there), not the
+    # program's last
+    for name, agent, it in zip(names, agents, (30, 32, 36), strict=True):
+        ck = checkpoint.latest_checkpoint(os.path.join(out, name))
+        assert os.path.basename(ck) == f"ckpt_{it:08d}.msgpack"
+        _, enc = checkpoint.restore_params(ck, agent.config)
+        for a, b in zip(jax.tree.leaves(enc), jax.tree.leaves(agent.enc_params), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert not np.allclose(jax.tree.leaves(agents[0].enc_params)[0],
+                           jax.tree.leaves(agents[2].enc_params)[0])
 
 
 def test_real_validation_runs_on_a_trained_agent(tmp_path):
