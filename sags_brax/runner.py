@@ -348,8 +348,10 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                     checkpoint.save(mem.out, it, member_state(host, k), config.keep_checkpoints)
                 if k in passed:
                     mem.stopped_at = it
-                    # indexing copies: the state the program goes on with is donated
-                    mem.final = member_state(host, k) if batched else None
+                    # indexing copies (the state the program goes on with is donated);
+                    # the copy is made before the next step is dispatched
+                    mem.final = jax.block_until_ready(member_state(host, k)) \
+                        if batched else None
             if not shown and not any(mem.stopped_at is not None for mem in members):
                 raise DivergenceError(f"training diverged at iteration {it} in every member")
             if bar is not None and shown:
