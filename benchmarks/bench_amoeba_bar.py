@@ -39,8 +39,9 @@ SWEEP_GOAL = 60.0
 
 def run(seed: int, extra: list[str], cache: str, out: str, env_extra=None,
         sweep: int = 0) -> dict:
-    """One fresh process's wall time and eval; with ``sweep`` members, the evals of all
-    (``members``) and, as the row's eval, the worst member's (``eval``)."""
+    """One fresh process's wall time and eval; every run's eval under ``members`` and, as
+    the row's numbers, the worst of them (with ``sweep`` seeds, the last member's
+    iterations and training time)."""
     cmd = [sys.executable, "-m", "sags_brax.cli", "train", "--env", "amoeba", "--skills", "8",
            "--seed", str(seed), "--quiet", "--force", "--out", out, *extra]
     if sweep:

@@ -4,6 +4,7 @@ import json
 import os
 
 import jax
+import numpy as np
 import pytest
 from conftest import tiny_config
 
@@ -83,8 +84,6 @@ def test_checks_start_at_the_first_check():
 def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
     """Each member stops at its own first passing check and keeps that state while the
     others go on; the program ends when the last has stopped or at the ceiling."""
-    import numpy as np
-
     need = {7: 1, 8: 2, 9: 99}  # seed -> the check that passes (9: none)
     calls = dict.fromkeys(need, 0)
 
