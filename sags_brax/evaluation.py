@@ -80,12 +80,21 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     again from the config's seed (the same numbers).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
-    second seed's agent (and the untrained row) is evaluated without compiling again."""
+    second seed's agent (and the untrained row) is evaluated without compiling again. The
+    untrained row runs on a thread beside the rest: the same numbers, and a warm Amoeba
+    eval took 0.45 to 0.69 s that way against 0.86 to 1.06 s in sequence (two processes
+    each, alternating, five evals in each)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from sags_brax import batched
 
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
+    if chance:
+        pool = ThreadPoolExecutor(1, thread_name_prefix="sags-untrained")
+        untrained_row = pool.submit(_untrained, agent, seed, p, initial)
+        pool.shutdown(wait=False)
     key = jax.random.PRNGKey(seed)
     k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
     plan = spec.can_plan and p.goals > 0
@@ -127,7 +136,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
         rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
                                random=True)
         out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
-        out["untrained"] = _untrained(agent, seed, p, initial)
+        out["untrained"] = untrained_row.result()
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
     return out
