@@ -80,10 +80,8 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     again from the config's seed (the same numbers).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
-    second seed's agent (and the untrained row) is evaluated without compiling again. The
-    untrained row runs on a thread beside the rest: the same numbers, and a warm Amoeba
-    eval took 0.45 to 0.69 s that way against 0.86 to 1.06 s in sequence (two processes
-    each, alternating, five evals in each)."""
+    second seed's agent (and the untrained row) is evaluated without compiling again. Once
+    the kernels are compiled, the untrained row runs on a thread beside the rest."""
     from concurrent.futures import ThreadPoolExecutor
 
     from sags_brax import batched
@@ -91,10 +89,6 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
-    if chance:
-        pool = ThreadPoolExecutor(1, thread_name_prefix="sags-untrained")
-        untrained_row = pool.submit(_untrained, agent, seed, p, initial)
-        pool.shutdown(wait=False)
     key = jax.random.PRNGKey(seed)
     k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
     plan = spec.can_plan and p.goals > 0
@@ -130,6 +124,10 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
     score = method.score(a2, c2, lat[:, 0], lat[:, 1])
     out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
+    if chance:  # every kernel it needs is compiled by now (jit would compile it twice)
+        pool = ThreadPoolExecutor(1, thread_name_prefix="sags-untrained")
+        untrained_row = pool.submit(_untrained, agent, seed, p, initial)
+        pool.shutdown(wait=False)
     out.update(_spread(spec, cov["pos"]))
     out.update(res_goals)
     if chance:
