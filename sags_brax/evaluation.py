@@ -124,17 +124,15 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
     score = method.score(a2, c2, lat[:, 0], lat[:, 1])
     out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
-    if chance:  # every kernel it needs is compiled by now (jit would compile it twice)
-        pool = ThreadPoolExecutor(1, thread_name_prefix="sags-untrained")
-        untrained_row = pool.submit(_untrained, agent, seed, p, initial)
-        pool.shutdown(wait=False)
     out.update(_spread(spec, cov["pos"]))
     out.update(res_goals)
-    if chance:
-        rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
-                               random=True)
-        out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
-        out["untrained"] = untrained_row.result()
+    if chance:  # every kernel the untrained row needs is compiled by now (else twice)
+        with ThreadPoolExecutor(1, thread_name_prefix="sags-untrained") as pool:
+            untrained_row = pool.submit(_untrained, agent, seed, p, initial)
+            rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
+                                   random=True)
+            out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
+            out["untrained"] = untrained_row.result()
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
     return out

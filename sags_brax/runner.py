@@ -322,10 +322,11 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             if checks_at(config.env, it, stop_every) and it < config.iterations:
                 if warm is not None:
                     warm.join()
-                val = _validate(members, live, env, learner, state, mesh, batched)
+                val = _validate(members, live, env, learner, state, mesh, member_state)
             now = time.time()
             passed = {k for k, v in val.items() if v["passed"]}
-            due = it % config.checkpoint_every == 0 or it == config.iterations or bool(passed)
+            saves = it % config.checkpoint_every == 0 or it == config.iterations
+            due = saves or bool(passed)
             host = parallel.to_host(state) if due and mesh is not None else state
             shown = []
             for k in live:
@@ -343,8 +344,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                     mk.update({f"val_{n}": v for n, v in val[k].items() if n != "passed"})
                 mem.record(it, mk, now - t0, steps_per_iter)
                 shown.append(mk)
-                if mem.write and (it % config.checkpoint_every == 0
-                                  or it == config.iterations or k in passed):
+                if mem.write and (saves or k in passed):
                     checkpoint.save(mem.out, it, member_state(host, k), config.keep_checkpoints)
                 if k in passed:
                     mem.stopped_at = it
@@ -409,8 +409,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             checkpoint.atomic_write(os.path.join(members[k].out, "eval.json"),
                                     json.dumps(ev, indent=2).encode())
     if progress and not batched and main:
-        _print_summary(agents[0], dones[0], steps_per_iter, walls[0],
-                       int(member_state(state, 0).bad_episodes))
+        _print_summary(agents[0], dones[0], steps_per_iter, walls[0], int(state.bad_episodes))
     return agents
 
 
@@ -463,9 +462,9 @@ def _warm_eval(config: Config, env, initial):
     return t
 
 
-def _validate(members, ks, env, learner, state, mesh, batched) -> dict:
+def _validate(members, ks, env, learner, state, mesh, member_state) -> dict:
     """``{k: validation}``: the stopping rule's validation eval (``stopping.validate``) of
-    members ``ks``' agents in the state."""
+    members ``ks``' agents in the state (``member_state(tree, k)``: member k's part)."""
     from sags_brax.agent import Agent
     from sags_brax.stopping import validate
 
@@ -473,7 +472,7 @@ def _validate(members, ks, env, learner, state, mesh, batched) -> dict:
     params = params if mesh is None else parallel.to_host(params)
 
     def one(k):
-        pp, ep = jax.tree.map(lambda x: x[k], params) if batched else params
+        pp, ep = member_state(params, k)
         return validate(Agent(members[k].config, pp, ep, env))
 
     return dict(zip(ks, _threaded(one, ks), strict=True))
