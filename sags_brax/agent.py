@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 
@@ -9,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sags_brax import compile_cache
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
 from sags_brax.planning import ATTENTION_RULES, make_policy
@@ -146,7 +148,8 @@ def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
     env = env if env is not None else make_env(config)
     nets = make_networks(config, env)
 
-    @jax.jit  # one cached program (as training's init), not dozens of eager ops
+    # one cached program (as training's init), not dozens of eager ops
+    @functools.partial(jax.jit, compiler_options=compile_cache.quick(env))
     def init(key):
         state, enc_params, _ = init_networks(nets, env.spec, key)
         return nets.learner.policy_params(state), enc_params

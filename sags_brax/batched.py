@@ -4,7 +4,9 @@ Figures and metrics need many rollouts at once (64 random skills, 11 interpolati
 for each of many skill pairs, a grid of encoder gradients). Each kernel here is one
 ``jax.jit`` of a ``jax.vmap`` over the batch, with the agent's parameters as arguments:
 it compiles once per batch shape and static option (steps, rule; the temperature, the
-radius and the random-action flag are arguments), then runs at device speed.
+radius and the random-action flag are arguments), for a pure-jnp env at LLVM -O1
+(``compile_cache.quick``: quicker to compile, as fast to run, the same bits), then runs
+at device speed.
 
 Rollouts return records (``sags_brax.planning``): dicts of numpy arrays ``obs``, ``feat``
 (the encoder's features), ``pos`` (the position plane of ``env.spec``) and, for envs that
@@ -62,17 +64,19 @@ class _Kernels:
                                                              rule, s, random, stop))(
                 wps, keys, starts)
 
-        @jax.jit
+        quick = functools.partial(jax.jit, compiler_options=compile_cache.quick(ref.env))
+
+        @quick
         def field(pp, ep, pts):
             return latent_gradients(pol(pp, ep).latent_fn, pts, field_base(ref.env.spec))
 
-        @jax.jit
+        @quick
         def encode(ep, feat):
             return pol(None, ep).latent_fn(feat)
 
         if self._parts is None:
-            self.rollouts = jax.jit(rollouts, static_argnames=("steps",))
-            self.plans = jax.jit(plans, static_argnames=("max_steps", "rule"))
+            self.rollouts = quick(rollouts, static_argnames=("steps",))
+            self.plans = quick(plans, static_argnames=("max_steps", "rule"))
         else:
             self.rollouts = functools.partial(self._call, "rollouts", rollouts)
             self.plans = functools.partial(self._call, "plans", plans)
@@ -92,7 +96,7 @@ class _Kernels:
                     program = compile_cache.compiled(
                         fn, args, f"eval-{name}", self._parts,
                         (*compile_cache.env_classes(self.ref.env), type(self.ref)),
-                        static=static)
+                        static=static, options=compile_cache.quick(self.ref.env))
                     self._programs[key] = program
         return program(*args)
 

@@ -40,6 +40,15 @@ _LIBS = ("jax", "jaxlib", "brax", "flax", "optax", "mujoco", "mujoco-mjx", "nump
 _JAX_FLAGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_threefry_partitionable",
               "jax_default_prng_impl")
 _exec_dir: str | None = None  # set by enable(); None: ``compiled`` only compiles
+# XLA options for programs of pure-jnp envs that run briefly (a run's init, the eval's
+# kernels; ``quick``): LLVM at -O1 instead of -O3 compiles them in 0.6 to 0.7 of the time
+# (Amoeba's init 1.54 -> 0.98 s; a cold Amoeba eval 8.0-8.5 -> 5.6-5.8 s) and they run as
+# fast (a warm eval 0.20-0.21 s either way), with bitwise the same results (init's state;
+# every record of the evals of Amoeba runs at n = 2 and n = 8). Not for MJX envs: Ant's
+# physics differed from the first step of an eval (planar's eval did not). Not for the
+# training step either: its numbers change at -O1 or -O2 (LLVM vectorises it otherwise)
+# and it runs long enough for -O3 to pay (docs/scale.md, "Brief programs at -O1").
+QUICK = {"xla_backend_optimization_level": 1}
 
 
 def cache_dir() -> str:
@@ -116,6 +125,12 @@ def keeps(env) -> bool:
     """Whether ``compiled`` may keep and load programs of ``env``: its backend and those
     of the envs it wraps in ``KEPT_BACKENDS``."""
     return all(getattr(e, "backend", None) in KEPT_BACKENDS for e in _chain(env))
+
+
+def quick(env) -> dict | None:
+    """The compiler options for ``env``'s brief programs: ``QUICK`` for a pure-jnp env
+    (``keeps``), else None (XLA's defaults)."""
+    return QUICK if keeps(env) else None
 
 
 def env_classes(env) -> tuple:
@@ -199,10 +214,11 @@ def program_key(name: str, parts, args, classes=()) -> str:
 
 
 def compiled(fn, args, name: str, parts, classes=(), static=None, donate_argnums=(),
-             key_args=None, keep=True):
-    """``jax.jit(fn, donate_argnums=...)`` compiled for ``args`` and the static arguments
-    ``static`` (by name): a function of ``args`` alone. Loaded from the executables
-    directory when ``program_key`` finds it there; else lowered, compiled and kept.
+             key_args=None, keep=True, options=None):
+    """``jax.jit(fn, donate_argnums=..., compiler_options=options)`` compiled for ``args``
+    and the static arguments ``static`` (by name): a function of ``args`` alone. Loaded
+    from the executables directory when ``program_key`` finds it there; else lowered,
+    compiled and kept.
     ``args`` may be a function that returns them (called only to compile), with
     ``key_args`` what determines their types for the key (e.g. the init's arguments for
     the step, whose argument is the init's result).
@@ -220,14 +236,15 @@ def compiled(fn, args, name: str, parts, classes=(), static=None, donate_argnums
     import jax
 
     static = static or {}
-    jitted = jax.jit(fn, donate_argnums=donate_argnums, static_argnames=tuple(static))
+    jitted = jax.jit(fn, donate_argnums=donate_argnums, static_argnames=tuple(static),
+                     compiler_options=options)
     if not keep or _exec_dir is None or _spread(
             jax.tree.leaves(args if key_args is None else key_args)):
         # compiled at the first call, as any jit
         return functools.partial(jitted, **static) if static else jitted
     from jax.experimental import serialize_executable
 
-    key = program_key(name, {"parts": parts, "static": static},
+    key = program_key(name, {"parts": parts, "static": static, "options": options},
                       args if key_args is None else key_args, classes)
     path = os.path.join(_exec_dir, f"{name}-{key[:40]}.pkl")
     if os.path.exists(path):
@@ -251,8 +268,8 @@ def compiled(fn, args, name: str, parts, classes=(), static=None, donate_argnums
     _listen()
     hits = getattr(_jax_cache_hits, "n", 0)
     args = args() if callable(args) else args
-    program = jax.jit(named, donate_argnums=donate_argnums,
-                      static_argnames=tuple(static)).lower(*args, **static).compile()
+    program = jax.jit(named, donate_argnums=donate_argnums, static_argnames=tuple(static),
+                      compiler_options=options).lower(*args, **static).compile()
     if getattr(_jax_cache_hits, "n", 0) > hits:
         return program  # from JAX's cache: runs, but would not load back from a copy
     try:

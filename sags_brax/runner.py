@@ -218,6 +218,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     members = [_Member(c, o, n, main) for c, o, n in
                zip(configs, outs, names or [None] * len(configs), strict=True)]
     mesh = parallel.check_devices(devices, config, len(configs) if batched else None)
+    ndev = 1 if mesh is None else mesh.devices.size
     env = make_env(config)
     learner = make_learner(config, env)
     init, step = make_train(config, env, mesh=None if batched else mesh)
@@ -231,8 +232,11 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         def init_fn():
             return jax.vmap(init)(keys, hps)
 
-        def step_fn(s):
-            return jax.vmap(step)(s, hps)
+        def batch_step(idx):
+            """The step of members ``idx`` (a state of theirs alone)."""
+            sub = {k: v[list(idx)] for k, v in hps.items()}
+            return lambda s: jax.vmap(step)(s, sub)
+        step_fn = batch_step(range(len(configs)))
         init_args = ()
     else:
         init_fn, step_fn = init, step
@@ -252,19 +256,37 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             compile_cache.compiled, step_fn, lambda: (jax.eval_shape(init_fn, *init_args),),
             "step", parts, classes, None, 0, init_args, keep)
         state = compile_cache.compiled(init_fn, init_args, "init", parts, classes,
-                                       keep=keep)(*init_args)
+                                       keep=keep, options=compile_cache.quick(env))(*init_args)
         run_step = None  # the future's, once the state is final (after a resume's restore)
         shardings = None
     else:
         shardings = parallel.state_shardings(jax.eval_shape(init_fn, *init_args), mesh,
                                              members=batched)
-        state = jax.jit(init_fn, out_shardings=shardings)(*init_args)
+        state = jax.jit(init_fn, out_shardings=shardings,
+                        compiler_options=compile_cache.quick(env))(*init_args)
         m_sh = NamedSharding(mesh, P(parallel.AXIS) if batched else P())
         metric_sh = jax.tree.map(lambda _: m_sh, jax.eval_shape(step_fn, state)[1])
         run_step = jax.jit(step_fn, donate_argnums=0, out_shardings=(shardings, metric_sh))
 
     def member_state(s, k):
         return jax.tree.map(lambda x: x[k], s) if batched else s
+
+    # a sweep's program computes the members in ``slots`` (member index -> its place in the
+    # state); once those still going fit one a device, they go on in a program of their own
+    slots = {k: k for k in range(len(members))}
+    size = len(members)  # the members the program computes (the live ones, padded)
+
+    def live_state(s, k):
+        return member_state(s, slots[k])
+
+    def compact_step(idx, like):
+        """The step of members ``idx``, compiled for ``like`` (a state of theirs)."""
+        fn = batch_step(idx)
+        if mesh is None:
+            sub = {**parts, "configs": [parts["configs"][k] for k in idx]}
+            return compile_cache.compiled(fn, (like,), "step", sub, classes,
+                                          donate_argnums=0, keep=keep)
+        return jax.jit(fn, donate_argnums=0, out_shardings=(shardings, metric_sh))
 
     # the networks as initialised (a host copy: the state is donated), for the eval's
     # untrained row; a resumed run's restore below does not change them
@@ -322,7 +344,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             if checks_at(config.env, it, stop_every) and it < config.iterations:
                 if warm is not None:
                     warm.join()
-                val = _validate(members, live, env, learner, state, mesh, member_state)
+                val = _validate(members, live, env, learner, state, mesh, live_state)
             now = time.time()
             passed = {k for k, v in val.items() if v["passed"]}
             saves = it % config.checkpoint_every == 0 or it == config.iterations
@@ -331,7 +353,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             shown = []
             for k in live:
                 mem = members[k]
-                mk = {n: float(v[k] if batched else v) for n, v in m.items()}
+                mk = {n: float(v[slots[k]] if batched else v) for n, v in m.items()}
                 try:
                     _check_divergence(mk, it)
                 except DivergenceError as e:
@@ -345,12 +367,12 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                 mem.record(it, mk, now - t0, steps_per_iter)
                 shown.append(mk)
                 if mem.write and (saves or k in passed):
-                    checkpoint.save(mem.out, it, member_state(host, k), config.keep_checkpoints)
+                    checkpoint.save(mem.out, it, live_state(host, k), config.keep_checkpoints)
                 if k in passed:
                     mem.stopped_at = it
                     # indexing copies (the state the program goes on with is donated);
                     # the copy is made before the next step is dispatched
-                    mem.final = jax.block_until_ready(member_state(host, k)) \
+                    mem.final = jax.block_until_ready(live_state(host, k)) \
                         if batched else None
             if not shown and not any(mem.stopped_at is not None for mem in members):
                 raise DivergenceError(f"training diverged at iteration {it} in every member")
@@ -366,6 +388,18 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             t_last = now
             if all(mem.error or mem.stopped_at is not None for mem in members):
                 break
+            if batched and passed:
+                going = [k for k, mem in enumerate(members)
+                         if not mem.error and mem.stopped_at is None]
+                idx = _fewer(going, size, ndev)
+                if idx is not None:
+                    for k, mem in enumerate(members):  # a diverged member left behind
+                        if k not in idx and mem.final is None:
+                            mem.final = jax.block_until_ready(live_state(state, k))
+                    state = _gather(state, [slots[k] for k in idx],
+                                    None if mesh is None else shardings)
+                    run_step = compact_step(idx, state)
+                    slots, size = {k: idx.index(k) for k in set(idx)}, len(idx)
     finally:
         if bar is not None:
             bar.close()
@@ -386,7 +420,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     agents, dones, walls = [], [], []
     state = parallel.to_host(state) if mesh is not None else state
     for k, mem in enumerate(members):
-        ms = member_state(state, k) if mem.final is None else mem.final
+        ms = live_state(state, k) if mem.final is None else mem.final
         agent = Agent(mem.config, learner.policy_params(ms.agent), ms.enc_params, env)
         agent.metrics, agent.eval, agent.error = mem.log, None, mem.error
         agents.append(agent)
@@ -411,6 +445,28 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     if progress and not batched and main:
         _print_summary(agents[0], dones[0], steps_per_iter, walls[0], int(state.bad_episodes))
     return agents
+
+
+def _fewer(going: list[int], size: int, devices: int) -> list[int] | None:
+    """The members a sweep's smaller program computes, once those still ``going`` fit one
+    a device: they, padded (by the last one again) to the ``devices`` the members split
+    over; None while more are going, when the ``size`` members the program computes are
+    no more, or with none going. A step's cost grows with its members (8 Amoeba members
+    about 1 s an iteration on 2 cores, one a device about 0.3 s), and each new program
+    costs a compile (a few seconds cold): going down by halves (8, 4, 2) compiled twice
+    and made a cold 8-seed sweep slower (docs/scale.md, "Eight seeds of the bar")."""
+    if not going or len(going) > devices or devices >= size:
+        return None
+    return going + going[-1:] * (devices - len(going))
+
+
+def _gather(state, places: list[int], shardings=None):
+    """The members at ``places`` of a sweep's state, in that order (split over the mesh
+    again with ``shardings``)."""
+    import jax.numpy as jnp
+
+    at = jnp.asarray(places)
+    return jax.jit(lambda s: jax.tree.map(lambda x: x[at], s), out_shardings=shardings)(state)
 
 
 def _threaded(fn, items: list) -> list:

@@ -114,6 +114,69 @@ def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
                            jax.tree.leaves(agents[2].enc_params)[0])
 
 
+def test_fewer_members_go_on_in_a_smaller_program():
+    from sags_brax.runner import _fewer
+
+    assert _fewer([0, 5], 8, 1) is None                      # more than one a device going
+    assert _fewer([6], 8, 1) == [6]
+    assert _fewer([1, 6], 8, 2) == [1, 6]
+    assert _fewer([3], 8, 2) == [3, 3]                       # padded to split over 2 devices
+    assert _fewer([1, 6, 7], 8, 4) == [1, 6, 7, 7]
+    assert _fewer([3], 2, 2) is None                         # no smaller program to go to
+    assert _fewer([], 8, 1) is None
+
+
+def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch):
+    """Once a sweep's members still going fit one a device, the program is rebuilt for
+    them alone; a member that goes on trains as it would have in the whole program (float
+    tolerance: another batch size), and a stopped member keeps its state."""
+    from sags_brax import runner
+
+    need = {3: 1, 4: 1, 5: 99, 6: 1}  # seed -> the check that passes (5: none)
+
+    def run(out, compact):
+        calls = dict.fromkeys(need, 0)
+
+        def fake(agent):
+            calls[agent.config.seed] += 1
+            return {"goal_hit": 1.0, "goal_end": 1.0, "goal_steps": 30.0, "coverage": 0.8,
+                    "passed": calls[agent.config.seed] >= need[agent.config.seed]}
+
+        monkeypatch.setattr(stopping, "validate", fake)
+        monkeypatch.setitem(stopping.FIRST_CHECK, "amoeba", 2)  # checks at 2, 4, 6
+        sizes = []
+        gather = runner._gather
+
+        def spy(state, places, shardings=None):
+            sizes.append(len(places))
+            return gather(state, places, shardings)
+
+        monkeypatch.setattr(runner, "_gather", spy)
+        if not compact:
+            monkeypatch.setattr(runner, "_fewer", lambda *a: None)
+        _, agents = sags_brax.sweep(tiny_config(iterations=8, stop_every=2, seed=3,
+                                                checkpoint_every=100),
+                                    str(out), seeds=4, progress=False, evaluate_at_end=False)
+        monkeypatch.undo()
+        return agents, sizes
+
+    small, sizes = run(tmp_path / "a", True)
+    whole, no_sizes = run(tmp_path / "b", False)
+    assert sizes == [1] and no_sizes == []                  # 4 members -> 1 at iteration 2
+    assert [len(a.metrics) for a in small] == [2, 2, 8, 2]
+    keys = ("log_q", "reward", "q_loss", "encoder_loss", "latent_step")
+    for a, b in zip(small, whole, strict=True):
+        np.testing.assert_allclose([[r[k] for k in keys] for r in a.metrics],
+                                   [[r[k] for k in keys] for r in b.metrics],
+                                   rtol=2e-3, atol=2e-3)
+        for x, y in zip(jax.tree.leaves(a.enc_params), jax.tree.leaves(b.enc_params),
+                        strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-3, atol=2e-3)
+    # the member that went on did train on after the others stopped
+    assert not np.allclose(jax.tree.leaves(small[2].enc_params)[0],
+                           jax.tree.leaves(small[0].enc_params)[0])
+
+
 def test_real_validation_runs_on_a_trained_agent(tmp_path):
     """The check itself on a (barely trained) agent: metrics logged, bar not met, the run
     goes to its ceiling."""
