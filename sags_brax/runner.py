@@ -201,7 +201,9 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     program (``jax.vmap`` over the whole ``TrainState``), or one run unbatched when
     ``configs`` has one entry and ``names`` is None. Each member's directory (prepared by
     the caller) is a normal run directory. A member that diverges stops being logged and
-    checkpointed; the others go on (``agent.error`` says why). Returns one ``Agent`` each.
+    checkpointed; the others go on (``agent.error`` says why). A member that meets its
+    stopping rule keeps its state there; once those still going fit one a device, they go
+    on in a program of their own (``_fewer``). Returns one ``Agent`` each.
 
     ``devices`` > 1 splits the work over that many devices (``sags_brax.parallel``): a
     sweep's members, or one run's episodes, buffer and minibatches. After
@@ -450,11 +452,12 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
 def _fewer(going: list[int], size: int, devices: int) -> list[int] | None:
     """The members a sweep's smaller program computes, once those still ``going`` fit one
     a device: they, padded (by the last one again) to the ``devices`` the members split
-    over; None while more are going, when the ``size`` members the program computes are
-    no more, or with none going. A step's cost grows with its members (8 Amoeba members
-    about 1 s an iteration on 2 cores, one a device about 0.3 s), and each new program
-    costs a compile (a few seconds cold): going down by halves (8, 4, 2) compiled twice
-    and made a cold 8-seed sweep slower (docs/scale.md, "Eight seeds of the bar")."""
+    over; None while more are going, with none going, or when the program's ``size``
+    members are already no more than the devices. A step's cost grows with its members
+    (8 Amoeba members about 1 s an iteration on 2 cores, one a device about 0.3 s), and
+    each new program costs a compile (a few seconds cold): going down by halves (8, 4, 2)
+    compiled twice and made a cold 8-seed sweep slower (docs/scale.md, "Eight seeds of the
+    bar")."""
     if not going or len(going) > devices or devices >= size:
         return None
     return going + going[-1:] * (devices - len(going))

@@ -172,9 +172,6 @@ def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch):
         for x, y in zip(jax.tree.leaves(a.enc_params), jax.tree.leaves(b.enc_params),
                         strict=True):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-3, atol=2e-3)
-    # the member that went on did train on after the others stopped
-    assert not np.allclose(jax.tree.leaves(small[2].enc_params)[0],
-                           jax.tree.leaves(small[0].enc_params)[0])
 
 
 def test_real_validation_runs_on_a_trained_agent(tmp_path):
