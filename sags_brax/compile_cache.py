@@ -41,8 +41,8 @@ _JAX_FLAGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_threefry_pa
               "jax_default_prng_impl")
 _exec_dir: str | None = None  # set by enable(); None: ``compiled`` only compiles
 # XLA options for programs of pure-jnp envs that run briefly (a run's init, the eval's
-# kernels; ``quick``): LLVM at -O1 instead of -O3 compiles them in 0.6 to 0.7 of the time
-# (Amoeba's init 1.54 -> 0.98 s; a cold Amoeba eval 8.0-8.5 -> 5.6-5.8 s) and they run as
+# kernels; ``quick``): LLVM at -O1 instead of -O3 compiles them in 0.6 to 0.8 of the time
+# (Amoeba's init 1.54 -> 0.98 s; a cold eval of an Amoeba agent 6.7 -> 5.5 s) and they run as
 # fast (a warm eval 0.20-0.21 s either way), with bitwise the same results (init's state;
 # every record of the evals of Amoeba runs at n = 2 and n = 8). Not for MJX envs: Ant's
 # physics differed from the first step of an eval (planar's eval did not). Not for the
