@@ -402,6 +402,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
                                     None if mesh is None else shardings)
                     run_step = compact_step(idx, state)
                     slots, size = {k: idx.index(k) for k in set(idx)}, len(idx)
+                    if bar is not None:
+                        bar.set_description(f"{desc} ({len(going)} going)", refresh=False)
     finally:
         if bar is not None:
             bar.close()
