@@ -64,7 +64,8 @@ class _Kernels:
                                                              rule, s, random, stop))(
                 wps, keys, starts)
 
-        quick = functools.partial(jax.jit, compiler_options=compile_cache.quick(ref.env))
+        self._options = compile_cache.quick(ref.env)  # -O1 for a pure-jnp env
+        quick = functools.partial(jax.jit, compiler_options=self._options)
 
         @quick
         def field(pp, ep, pts):
@@ -96,7 +97,7 @@ class _Kernels:
                     program = compile_cache.compiled(
                         fn, args, f"eval-{name}", self._parts,
                         (*compile_cache.env_classes(self.ref.env), type(self.ref)),
-                        static=static, options=compile_cache.quick(self.ref.env))
+                        static=static, options=self._options)
                     self._programs[key] = program
         return program(*args)
 

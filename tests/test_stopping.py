@@ -81,10 +81,9 @@ def test_checks_start_at_the_first_check():
     assert not any(stopping.checks_at("amoeba", i, 0) for i in range(1, 51))
 
 
-def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
-    """Each member stops at its own first passing check and keeps that state while the
-    others go on; the program ends when the last has stopped or at the ceiling."""
-    need = {7: 1, 8: 2, 9: 99}  # seed -> the check that passes (9: none)
+def _passing_at(need: dict):
+    """A stand-in for ``stopping.validate`` that passes member (seed) s from its
+    ``need[s]``-th check on (99: never), and the count of checks per seed."""
     calls = dict.fromkeys(need, 0)
 
     def fake(agent):
@@ -92,6 +91,13 @@ def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
         return {"goal_hit": 1.0, "goal_end": 1.0, "goal_steps": 30.0, "coverage": 0.8,
                 "passed": calls[agent.config.seed] >= need[agent.config.seed]}
 
+    return fake, calls
+
+
+def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
+    """Each member stops at its own first passing check and keeps that state while the
+    others go on; the program ends when the last has stopped or at the ceiling."""
+    fake, calls = _passing_at({7: 1, 8: 2, 9: 99})  # seed -> the check that passes
     monkeypatch.setattr(stopping, "validate", fake)
     out = str(tmp_path / "s")
     names, agents = sags_brax.sweep(tiny_config(iterations=36, stop_every=2, seed=7,
@@ -132,16 +138,8 @@ def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch):
     tolerance: another batch size), and a stopped member keeps its state."""
     from sags_brax import runner
 
-    need = {3: 1, 4: 1, 5: 99, 6: 1}  # seed -> the check that passes (5: none)
-
     def run(out, compact):
-        calls = dict.fromkeys(need, 0)
-
-        def fake(agent):
-            calls[agent.config.seed] += 1
-            return {"goal_hit": 1.0, "goal_end": 1.0, "goal_steps": 30.0, "coverage": 0.8,
-                    "passed": calls[agent.config.seed] >= need[agent.config.seed]}
-
+        fake, _ = _passing_at({3: 1, 4: 1, 5: 99, 6: 1})  # seed -> the check that passes
         monkeypatch.setattr(stopping, "validate", fake)
         monkeypatch.setitem(stopping.FIRST_CHECK, "amoeba", 2)  # checks at 2, 4, 6
         sizes = []
