@@ -9,8 +9,10 @@ Q updates per iteration), first with an empty compilation cache (cold), then aga
 the cache it filled (warm). Beside it, each cold then warm in a cache of its own:
 ``jax-cache``, the same with JAX's cache only (``SAGS_BRAX_EXECUTABLES=0``: no
 executables of ours, so a warm run traces and lowers the training step and the eval's
-kernels again, as before); ``q200``, the default before (``--set q_updates=200``); and
-``full``, all of the ceiling's 50 iterations (``--set stop_every=0``). Prints the wall
+kernels again, as before); ``one-program``, the step as one program on one core
+(``SAGS_BRAX_OVERLAP=0``: the encoder's updates not beside the policy's); ``q200``, the
+default before (``--set q_updates=200``); and ``full``, all of the ceiling's 50
+iterations (``--set stop_every=0``). Prints the wall
 time, iterations, training time and the eval against the bar (goal_hit >= 0.98,
 goal_end >= 0.95, goal_steps <= 40, coverage >= 0.75; eval seed = seed + 1000), the
 ratios to the default per seed, and the issue's goals (20 s cold, 12 s warm). Needs a
@@ -66,9 +68,10 @@ def run(seed: int, extra: list[str], cache: str, out: str, env_extra=None,
     return {"wall": wall, **worst, "members": evs}
 
 
-VARIANTS = {"default": [], "jax-cache": [], "q200": ["--set", "q_updates=200"],
-            "full": ["--set", "stop_every=0"]}
-ENVS = {"jax-cache": {"SAGS_BRAX_EXECUTABLES": "0"}}
+VARIANTS = {"default": [], "jax-cache": [], "one-program": [],
+            "q200": ["--set", "q_updates=200"], "full": ["--set", "stop_every=0"]}
+ENVS = {"jax-cache": {"SAGS_BRAX_EXECUTABLES": "0"},
+        "one-program": {"SAGS_BRAX_OVERLAP": "0"}}
 
 
 def main() -> None:

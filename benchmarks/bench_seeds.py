@@ -9,8 +9,10 @@ run for each seed in turn (compiled once, as a loop over seeds would reuse it). 
 steady-state seconds per iteration of all seeds together for both, their ratio (median and
 range over ``--repeats``), and each side's compile time. With ``--devices 2`` the seeds'
 program is split over two host devices (both cores; ``sags_brax.parallel``, the
-members on each device), while the one-by-one baseline runs on one device, as a plain
-``sags-brax train`` does.
+members on each device), against two one-by-one baselines: the step as one program on
+one device (as a plain ``sags-brax train`` ran before 2026-12-15, latest) and the step
+with its encoder updates on the second device (``sags_brax.overlap``, as a plain run on
+two cores does now); the ratio is printed against each.
 """
 
 from __future__ import annotations
@@ -59,15 +61,17 @@ def vmapped(cfg, seeds: int, devices: int = 1):
     return state, run, compile_s
 
 
-def sequential(cfg, seeds: int):
+def sequential(cfg, seeds: int, two_devices: bool = False):
     import jax
 
+    from sags_brax import overlap
     from sags_brax.train import make_train
 
     init, step = make_train(cfg)
     t0 = time.perf_counter()
     jinit = jax.jit(init)
-    jstep = jax.jit(step, donate_argnums=0)
+    jstep = overlap.make_step(step.phases, jax.eval_shape(init, jax.random.PRNGKey(0))) \
+        if two_devices else jax.jit(step, donate_argnums=0)
     states = []
     for s in range(seeds):
         st, m = jstep(jinit(jax.random.PRNGKey(s)))
@@ -108,21 +112,28 @@ def main() -> None:
     print(f"{args.seeds} seeds, {args.iterations} iterations, {args.repeats} repeats, seeds' "
           f"program on {args.devices} device(s) (seconds per iteration of all seeds; "
           "compile excluded)")
-    print(f"{'config':<18} {'vmap s/it':>10} {'one-by-one s/it':>16} {'ratio':>7} "
-          f"{'range':>13} {'compile vmap / seq s':>21}")
+    baselines = ["one program"] + (["two devices"] if args.devices > 1 else [])
+    print(f"{'config':<18} {'vmap s/it':>10} " + " ".join(
+        f"{'one-by-one s/it, ' + b:>32} {'ratio':>7} {'range':>13}" for b in baselines)
+        + f" {'compile vmap / seq s':>21}")
     for name, cfg in rows:
         v_state, v_run, v_compile = vmapped(cfg, args.seeds, args.devices)
-        s_states, s_run, s_compile = sequential(cfg, args.seeds)
-        v_times, s_times, ratios = [], [], []
-        for _ in range(args.repeats):  # alternate, so drift hits both sides alike
+        seq = [sequential(cfg, args.seeds, b == "two devices") for b in baselines]
+        s_states = [s_[0] for s_ in seq]
+        v_times, s_times = [], [[] for _ in seq]
+        ratios = [[] for _ in seq]
+        for _ in range(args.repeats):  # alternate, so drift hits every side alike
             v_state, tv = v_run(v_state, args.iterations)
-            s_states, ts = s_run(s_states, args.iterations)
             v_times.append(tv / args.iterations)
-            s_times.append(ts / args.iterations)
-            ratios.append(ts / tv)
-        print(f"{name:<18} {statistics.median(v_times):>10.3f} "
-              f"{statistics.median(s_times):>16.3f} {statistics.median(ratios):>6.2f}x "
-              f"{min(ratios):>5.2f}-{max(ratios):.2f}x {v_compile:>10.1f} / {s_compile:.1f}")
+            for j, (_, s_run, _) in enumerate(seq):
+                s_states[j], ts = s_run(s_states[j], args.iterations)
+                s_times[j].append(ts / args.iterations)
+                ratios[j].append(ts / tv)
+        cols = " ".join(f"{statistics.median(t):>32.3f} {statistics.median(r):>6.2f}x "
+                        f"{min(r):>5.2f}-{max(r):.2f}x" for t, r in zip(s_times, ratios,
+                                                                          strict=True))
+        print(f"{name:<18} {statistics.median(v_times):>10.3f} {cols} {v_compile:>10.1f} / "
+              f"{seq[0][2]:.1f}", flush=True)
 
 
 if __name__ == "__main__":

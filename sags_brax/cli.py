@@ -126,9 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("--devices", type=int, help="split the work over this many devices "
-                   "(data parallel; a sweep's members). On CPU start with XLA_FLAGS="
-                   "--xla_force_host_platform_device_count=N; default: 1, or every "
-                   "process's devices with --coordinator")
+                   "(data parallel; a sweep's members). On CPU the command makes one XLA "
+                   "host device a core (XLA_FLAGS=--xla_force_host_platform_device_count=N "
+                   "sets another count); default: 1 (a single Amoeba or planar run puts "
+                   "its encoder's updates on a second device), or every process's devices "
+                   "with --coordinator")
     t.add_argument("--coordinator", metavar="HOST:PORT", help="join a multi-process job "
                    "(jax.distributed): the address of process 0")
     t.add_argument("--num-processes", type=int, default=1, help="processes in the job")
@@ -189,8 +191,10 @@ def _optional_command(name: str):
 
 
 def cmd_train(args) -> int:
-    if (args.seeds is not None or args.grid) and not args.coordinator:
-        _split_cores()  # a sweep uses every core by default
+    if not args.coordinator:
+        # every core by default: a sweep splits its members over them, a single run puts
+        # its encoder's updates on the second (sags_brax.overlap)
+        split_cores()
     from sags_brax.config import Config, load_json, parse_override
     from sags_brax.runner import train
 
@@ -240,7 +244,7 @@ def cmd_train(args) -> int:
     return 0
 
 
-def _split_cores() -> None:
+def split_cores() -> None:
     """Before JAX starts: one XLA host device per core (DESIGN.md: a CPU device runs on
     about one core), unless ``XLA_FLAGS`` already sets a count. A no-op off CPU."""
     from jax._src import xla_bridge  # no public way to ask whether JAX has started

@@ -165,13 +165,15 @@ def _cpu() -> str:
 
 def placement(x) -> str:
     """The device an argument is on: a ``jax.Array``'s own (its sharding, if it spans
-    several), the default device for anything else (where jit puts a numpy array, and a
-    compiled program takes it)."""
+    several) or a ``jax.ShapeDtypeStruct``'s sharding, the default device for anything
+    else (where jit puts a numpy array, and a compiled program takes it)."""
     import jax
 
-    if not isinstance(x, jax.Array):
+    sharding = getattr(x, "sharding", None) \
+        if isinstance(x, (jax.Array, jax.ShapeDtypeStruct)) else None
+    if sharding is None:
         return f"device {jax.devices()[0].id}"
-    devices = x.sharding.device_set
+    devices = sharding.device_set
     return f"device {next(iter(devices)).id}" if len(devices) == 1 else str(x.sharding)
 
 

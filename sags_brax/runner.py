@@ -20,7 +20,7 @@ import jax
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from sags_brax import checkpoint, compile_cache, parallel
+from sags_brax import checkpoint, compile_cache, overlap, parallel
 from sags_brax.agents import make_learner
 from sags_brax.config import Config, ConfigError, from_dict
 from sags_brax.errors import InputError
@@ -243,6 +243,7 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     else:
         init_fn, step_fn = init, step
         init_args = (jax.random.PRNGKey(config.seed),)  # an argument: one program any seed
+    two_device_step = None
     if mesh is None:
         # warm runs load both programs whole (sags_brax.compile_cache.compiled: pure-jnp
         # envs); what they are built from: the configs but for the run's length and
@@ -254,9 +255,21 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         # the step compiles (or loads) on the other core while init compiles and runs; its
         # argument is init's result, whose types init's arguments determine
         classes, keep = compile_cache.env_classes(env), compile_cache.keeps(env)
-        step_future = _background(
-            compile_cache.compiled, step_fn, lambda: (jax.eval_shape(init_fn, *init_args),),
-            "step", parts, classes, None, 0, init_args, keep)
+        if not batched and overlap.usable(config, devices):
+            # the encoder's updates on a second device beside the policy's (bitwise the
+            # same run; sags_brax.overlap)
+            def two_device_step(like):
+                return overlap.make_step(
+                    step_fn.phases, like, lambda fn, args, name, donate: compile_cache.compiled(
+                        fn, args, name, parts, classes, donate_argnums=donate, keep=keep))
+
+            step_future = _background(
+                lambda: two_device_step(jax.eval_shape(init_fn, *init_args)))
+        else:
+            step_future = _background(
+                compile_cache.compiled, step_fn,
+                lambda: (jax.eval_shape(init_fn, *init_args),), "step", parts, classes, None,
+                0, init_args, keep)
         state = compile_cache.compiled(init_fn, init_args, "init", parts, classes,
                                        keep=keep, options=compile_cache.quick(env))(*init_args)
         run_step = None  # the future's, once the state is final (after a resume's restore)
@@ -272,6 +285,12 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
 
     def member_state(s, k):
         return jax.tree.map(lambda x: x[k], s) if batched else s
+
+    # agents (for the checks and the final eval) get host copies of the parameters when
+    # the state is split over devices, or committed to device 0 by the two-device step,
+    # whose copies then take the eval's kernels compiled for the untrained row's host
+    # arrays (a plain jit compiles again for committed arrays: 11 s on the planar body)
+    host_params = mesh is not None or two_device_step is not None
 
     # a sweep's program computes the members in ``slots`` (member index -> its place in the
     # state); once those still going fit one a device, they go on in a program of their own
@@ -323,8 +342,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         run_step = step_future.result()
         if start_iter and _types(state) != _types(jax.eval_shape(init_fn, *init_args)):
             # a restored state of other types than init's (jit would retrace for it)
-            run_step = compile_cache.compiled(step_fn, (state,), "step", parts, classes,
-                                              donate_argnums=0, keep=keep)
+            run_step = two_device_step(state) if two_device_step else compile_cache.compiled(
+                step_fn, (state,), "step", parts, classes, donate_argnums=0, keep=keep)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -346,7 +365,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             if checks_at(config.env, it, stop_every) and it < config.iterations:
                 if warm is not None:
                     warm.join()
-                val = _validate(members, live, env, learner, state, mesh, live_state)
+                val = _validate(members, live, env, learner, state, host_params,
+                                live_state)
             now = time.time()
             passed = {k for k, v in val.items() if v["passed"]}
             saves = it % config.checkpoint_every == 0 or it == config.iterations
@@ -425,7 +445,8 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
     state = parallel.to_host(state) if mesh is not None else state
     for k, mem in enumerate(members):
         ms = live_state(state, k) if mem.final is None else mem.final
-        agent = Agent(mem.config, learner.policy_params(ms.agent), ms.enc_params, env)
+        params = (learner.policy_params(ms.agent), ms.enc_params)
+        agent = Agent(mem.config, *(parallel.to_host(params) if host_params else params), env)
         agent.metrics, agent.eval, agent.error = mem.log, None, mem.error
         agents.append(agent)
         walls.append(mem.log[-1]["wall_time"] if mem.log else 0.0)
@@ -523,14 +544,15 @@ def _warm_eval(config: Config, env, initial):
     return t
 
 
-def _validate(members, ks, env, learner, state, mesh, member_state) -> dict:
+def _validate(members, ks, env, learner, state, host: bool, member_state) -> dict:
     """``{k: validation}``: the stopping rule's validation eval (``stopping.validate``) of
-    members ``ks``' agents in the state (``member_state(tree, k)``: member k's part)."""
+    members ``ks``' agents in the state (``member_state(tree, k)``: member k's part), from
+    host copies of their parameters if ``host``."""
     from sags_brax.agent import Agent
     from sags_brax.stopping import validate
 
     params = (learner.policy_params(state.agent), state.enc_params)
-    params = params if mesh is None else parallel.to_host(params)
+    params = parallel.to_host(params) if host else params
 
     def one(k):
         pp, ep = member_state(params, k)

@@ -42,6 +42,35 @@ class TrainState:
     bad_episodes: jax.Array  # int32: episodes dropped for a physics blow-up, in all
 
 
+class Collected(NamedTuple):
+    """What an iteration's collection hands to the policy and encoder updates."""
+    agent: Any            # the learner's state, its observation statistics updated
+    buffer: EpisodeBuffer  # with the new episodes (rewards relabelled when configured)
+    feat: jax.Array       # [E, T + 1, F] the new episodes' features
+    a: jax.Array          # [E, n] attention
+    c: jax.Array          # [E, n] conditions
+    r: jax.Array          # [E, T] their rewards
+    lat: jax.Array        # [E, T + 1, n] their latents (the encoder before this batch)
+    entropy: jax.Array
+    bad: jax.Array        # [E] episodes dropped for a physics blow-up
+    key: jax.Array        # the state's next key
+    k_q: jax.Array
+    k_enc: jax.Array
+
+
+class Phases(NamedTuple):
+    """``step`` in its parts: ``collect(ts, hp) -> Collected``; ``q(agent, buffer,
+    enc_params, k_q, hp) -> (agent, metrics)`` and ``enc(enc_params, enc_opt, feat, a, c,
+    k_enc, hp) -> (params, opt, metrics)``, which do not depend on each other;
+    ``collect_metrics(col)``; ``finish(ts, col, agent, enc_params, enc_opt)`` the next
+    state (``sags_brax.overlap`` runs q and enc side by side on two devices)."""
+    collect: Any
+    q: Any
+    enc: Any
+    collect_metrics: Any
+    finish: Any
+
+
 class Networks(NamedTuple):
     learner: Any
     method: Any  # sags_brax.methods: the skill prior, the encoder and its objective
@@ -163,7 +192,9 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         upd, opt = scaled_update(enc_tx, enc_unit, hp, "encoder_lr", grads, opt, params)
         return (optax.apply_updates(params, upd), opt), (loss, aux)
 
-    def step(ts: TrainState, hp=None):
+    def collect_phase(ts: TrainState, hp=None) -> Collected:
+        """Collect an iteration's episodes, drop blow-ups, reward them with the encoder as
+        it was before this batch (Sec. III-E) and insert them into the buffer."""
         key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
         alpha = cfg.alpha if hp is None else hp["alpha"]
         r_scale = cfg.reward_scale if hp is None else hp["reward_scale"]
@@ -171,7 +202,6 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
                                                          alpha)
         obs, feat, a, c, actions = drop_bad(bad, obs, feat, a, c, actions)
         agent = learner.observe(ts.agent, obs)
-        # Rewards with the encoder as it was before it sees this batch (Sec. III-E).
         if relabel_buffer:  # one pass over the whole buffer, the new episodes included
             new = ts.buffer.slots(E)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, jnp.zeros((E, T)))
@@ -181,13 +211,19 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         else:
             r, lat = rewards(ts.enc_params, feat, a, c, r_scale)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, r)
+        return Collected(agent=agent, buffer=buffer, feat=feat, a=a, c=c, r=r, lat=lat,
+                         entropy=entropy, bad=bad, key=key, k_q=k_q, k_enc=k_enc)
+
+    def q_phase(agent, buffer: EpisodeBuffer, enc_params, k_q, hp=None):
+        """``q_updates`` learner updates on minibatches of the buffer -> (agent, metrics)."""
+        r_scale = cfg.reward_scale if hp is None else hp["reward_scale"]
 
         def q_update(carry, xs):
             idx, k = xs
             batch = by_row(buffer.gather(*idx))
             if relabel_batch:  # the same rewards as a buffer pass, for the sampled ones only
                 batch = batch._replace(reward=method.reward(
-                    L(ts.enc_params, batch.feat), L(ts.enc_params, batch.next_feat),
+                    L(enc_params, batch.feat), L(enc_params, batch.next_feat),
                     batch.a, batch.c, r_scale))
             agent, m = learner.update(carry, batch, k, hp)
             return agent, m
@@ -195,9 +231,12 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         idx = buffer.sample_indices(k_q, (cfg.q_updates, cfg.batch_size))
         keys = jax.random.split(jax.random.fold_in(k_q, 1), cfg.q_updates) \
             if learner.name != "soft_q" else None
-        agent, upd_metrics = jax.lax.scan(q_update, agent, (idx, keys))
+        agent, upd = jax.lax.scan(q_update, agent, (idx, keys))
+        zero = jnp.float32(0)
+        return agent, {k_: v.mean() if cfg.q_updates else zero for k_, v in upd.items()}
 
-        # Encoder: epochs over the new transitions only.
+    def enc_phase(enc_params, enc_opt, feat, a, c, k_enc, hp=None):
+        """Encoder updates: epochs over the new transitions only -> (params, opt, metrics)."""
         f = feat[:, :-1].reshape(E * T, -1)
         f1 = feat[:, 1:].reshape(E * T, -1)
         aa = jnp.repeat(a, T, axis=0)
@@ -207,36 +246,45 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             : per_epoch * cfg.encoder_batch_size])(jax.random.split(k_enc, cfg.encoder_epochs))
         eidx = perms.reshape(-1, cfg.encoder_batch_size)
         (enc_params, enc_opt), (enc_loss, enc_aux) = jax.lax.scan(
-            lambda carry, b: enc_update(carry, b, hp), (ts.enc_params, ts.enc_opt),
+            lambda carry, b: enc_update(carry, b, hp), (enc_params, enc_opt),
             by_col((f[eidx], f1[eidx], aa[eidx], cc[eidx])))
-
-        dl = lat[:, 1:] - lat[:, :-1]
         zero = jnp.float32(0)
-        n_bad = jnp.sum(bad).astype(jnp.int32)
-        metrics = {
-            "reward": r.mean(),
-            "reward_abs": jnp.abs(r).mean(),
-            "entropy": entropy,
-            "q_loss": upd_metrics["q_loss"].mean() if cfg.q_updates else zero,
-            "q_mean": upd_metrics["q_mean"].mean() if cfg.q_updates else zero,
-            "encoder_loss": enc_loss.mean() if cfg.encoder_updates else zero,
+        # the method's own (METRA's dual, DIAYN's accuracy) beside the loss
+        m = {k_: v.mean() if cfg.encoder_updates else zero
+             for k_, v in {"encoder_loss": enc_loss, **enc_aux}.items()}
+        return enc_params, enc_opt, m
+
+    def collect_metrics(col: Collected) -> dict:
+        dl = col.lat[:, 1:] - col.lat[:, :-1]
+        n_bad = jnp.sum(col.bad).astype(jnp.int32)
+        m = {
+            "reward": col.r.mean(),
+            "reward_abs": jnp.abs(col.r).mean(),
+            "entropy": col.entropy,
             "latent_step": jnp.abs(dl).mean(),
             "latent_step_max": jnp.abs(dl).max(),
-            "latent_abs_max": jnp.abs(lat).max(),
+            "latent_abs_max": jnp.abs(col.lat).max(),
             "bad_episodes": n_bad.astype(jnp.float32),
-            "all_bad": jnp.all(bad).astype(jnp.float32),
+            "all_bad": jnp.all(col.bad).astype(jnp.float32),
         }
-        score = method.score(a, c, lat[:, 0], lat[:, -1])  # eq. 13 (absent for METRA)
-        if score is not None:
-            metrics["log_q"] = score.mean()
-        for k_, v in upd_metrics.items():
-            if k_ not in ("q_loss", "q_mean"):
-                metrics[k_] = v.mean() if cfg.q_updates else zero
-        for k_, v in enc_aux.items():  # the method's own (METRA's dual, DIAYN's accuracy)
-            metrics[k_] = v.mean() if cfg.encoder_updates else zero
-        new = TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt, buffer=buffer,
-                         key=key, iteration=ts.iteration + 1,
-                         bad_episodes=ts.bad_episodes + n_bad)
-        return new, metrics
+        score = method.score(col.a, col.c, col.lat[:, 0], col.lat[:, -1])  # eq. 13
+        if score is not None:  # (absent for METRA)
+            m["log_q"] = score.mean()
+        return m
 
+    def finish(ts: TrainState, col: Collected, agent, enc_params, enc_opt) -> TrainState:
+        return TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt,
+                          buffer=col.buffer, key=col.key, iteration=ts.iteration + 1,
+                          bad_episodes=ts.bad_episodes + jnp.sum(col.bad).astype(jnp.int32))
+
+    def step(ts: TrainState, hp=None):
+        col = collect_phase(ts, hp)
+        agent, q_m = q_phase(col.agent, col.buffer, ts.enc_params, col.k_q, hp)
+        enc_params, enc_opt, enc_m = enc_phase(ts.enc_params, ts.enc_opt, col.feat, col.a,
+                                               col.c, col.k_enc, hp)
+        new = finish(ts, col, agent, enc_params, enc_opt)
+        return new, {**collect_metrics(col), **q_m, **enc_m}
+
+    step.phases = Phases(collect=collect_phase, q=q_phase, enc=enc_phase,
+                         collect_metrics=collect_metrics, finish=finish)
     return init, step

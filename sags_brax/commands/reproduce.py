@@ -96,6 +96,9 @@ def parse_skills(text: str) -> list[int]:
 
 
 def run(args) -> int:
+    from sags_brax.cli import split_cores
+
+    split_cores()  # before JAX starts: each run's encoder updates on the second core
     from sags_brax.commands.figures import ALLOWED_FORMATS, parse_list
     from sags_brax.config import parse_override
 

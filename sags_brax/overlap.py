@@ -1,0 +1,114 @@
+"""One run's step on two devices: the encoder's updates beside the policy's.
+
+An iteration's policy updates (``train.Phases.q``) and encoder updates (``Phases.enc``)
+start from the same collected batch and the encoder as it was before that batch (Sec.
+III-E: the rewards use it), and neither reads what the other computes. XLA's CPU backend
+runs one program on about one core (benchmarks/README.md, "One core of two"), while two
+host devices run two programs at once. So with two devices the step is three programs:
+the collection on device 0, then the policy updates on device 0 and the encoder's on
+device 1, side by side; the encoder's result comes back to device 0, where the whole
+state lives between steps (checkpoints, evals and resumes see the state as ever).
+
+Each program computes what its part of the one-program step computes, and a run gives
+bitwise the same numbers either way (tests/test_overlap.py). An Amoeba iteration at the
+defaults ran 1.17x faster (1.08 to 1.40 per pair; ``benchmarks/bench_overlap.py``).
+
+Used by ``runner.train`` for a single run on one device when a second device is there
+(the command line makes one host device a core) and the step has both kinds of update;
+``SAGS_BRAX_OVERLAP=0`` turns it off.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Callable
+
+import jax
+from jax.sharding import SingleDeviceSharding
+
+ENV_OFF = "SAGS_BRAX_OVERLAP"
+
+
+def usable(config, devices: int | None, available: int | None = None) -> bool:
+    """Whether a single run of ``config`` goes on two devices: the caller asked for no
+    device count (``devices`` None; 1 is one device, more is data parallel), a second
+    device is there (``available``: default the local devices), the env is Amoeba or the
+    planar body (where it was measured; a suite env keeps the one program, whose MJX
+    physics was not tried beside a second device's work), the step has both kinds of
+    update, and ``SAGS_BRAX_OVERLAP`` is not 0."""
+    from sags_brax.envs import SUITE_NAMES
+
+    if os.environ.get(ENV_OFF, "1") == "0" or devices is not None:
+        return False
+    if available is None:
+        available = len(jax.local_devices()) if jax.process_count() == 1 else 1
+    return (available >= 2 and config.env not in SUITE_NAMES and bool(config.q_updates)
+            and bool(config.encoder_updates))
+
+
+def _on(tree, device):
+    """Abstract values of ``tree`` (arrays or shapes) placed on ``device``."""
+    sh = SingleDeviceSharding(device)
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sh), tree)
+
+
+def _compile(fn, args, name: str, donate: tuple[int, ...]):
+    return jax.jit(fn, donate_argnums=donate)
+
+
+def _ahead(program, args):
+    """``program`` compiled for ``args`` now (a jitted function, as ``compile_cache.
+    compiled`` gives for MJX envs, would compile at its first call, and again at the next
+    for arguments committed to a device where the first were not)."""
+    return program.lower(*args).compile() if hasattr(program, "lower") else program
+
+
+def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None):
+    """``step(state) -> (state, metrics)`` of ``phases`` (``train.make_train``'s
+    ``step.phases``) over two devices, its programs compiled for ``like`` (a state, or its
+    shapes) by ``compile(fn, args, name, donate)`` (default: ``jax.jit``; the runner passes
+    ``compile_cache.compiled``). ``devices``: the two (default: the first two local)."""
+    from sags_brax.train import TrainState
+
+    d0, d1 = devices or jax.local_devices()[:2]
+    to0, to1 = SingleDeviceSharding(d0), SingleDeviceSharding(d1)
+
+    def collect(rest, enc_params):
+        col = phases.collect(rest.replace(enc_params=enc_params), None)
+        n_bad = jax.numpy.sum(col.bad).astype(jax.numpy.int32)
+        # the rewards and latents are only for the metrics: not handed on
+        return (col._replace(r=None, lat=None, entropy=None, bad=None),
+                phases.collect_metrics(col), rest.iteration + 1, rest.bad_episodes + n_bad)
+
+    def q(agent, buffer, enc_params, k_q):
+        return phases.q(agent, buffer, enc_params, k_q, None)
+
+    def enc(enc_params, enc_opt, feat, a, c, k_enc):
+        return phases.enc(enc_params, enc_opt, feat, a, c, k_enc, None)
+
+    like = _on(like, d0)
+    rest = like.replace(enc_params=None, enc_opt=None)
+    col = jax.eval_shape(collect, rest, like.enc_params)[0]
+    jobs = [(collect, (rest, like.enc_params), "step-collect", (0,)),
+            (q, (col.agent, col.buffer, like.enc_params, col.k_q), "step-q", (0,)),
+            (enc, _on((like.enc_params, like.enc_opt, col.feat, col.a, col.c, col.k_enc), d1),
+             "step-enc", (0, 1))]
+    # compiled side by side (no cache: 4.0 s, against 4.2 to 4.3 s one after another and
+    # 3.9 s for the one-program step)
+    with ThreadPoolExecutor(len(jobs), thread_name_prefix="sags-compile") as pool:
+        collect_p, q_p, enc_p = pool.map(lambda job: _ahead(compile(*job), job[1]), jobs)
+
+    def step(state):
+        enc_in = jax.device_put((state.enc_params, state.enc_opt), to1)
+        col, m, it, n_bad = collect_p(state.replace(enc_params=None, enc_opt=None),
+                                      state.enc_params)
+        enc_out = enc_p(*enc_in, *jax.device_put((col.feat, col.a, col.c, col.k_enc), to1))
+        agent, q_m = q_p(col.agent, col.buffer, state.enc_params, col.k_q)
+        enc_params, enc_opt, enc_m = jax.device_put(enc_out, to0)
+        new = TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt,
+                         buffer=col.buffer, key=col.key, iteration=it, bad_episodes=n_bad)
+        # keys in order, as one program's output dict has them
+        return new, dict(sorted({**m, **q_m, **enc_m}.items()))
+
+    return step
