@@ -69,17 +69,14 @@ def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None
     ``step.phases``) over two devices, its programs compiled for ``like`` (a state, or its
     shapes) by ``compile(fn, args, name, donate)`` (default: ``jax.jit``; the runner passes
     ``compile_cache.compiled``). ``devices``: the two (default: the first two local)."""
-    from sags_brax.train import TrainState
-
     d0, d1 = devices or jax.local_devices()[:2]
     to0, to1 = SingleDeviceSharding(d0), SingleDeviceSharding(d1)
 
     def collect(rest, enc_params):
         col = phases.collect(rest.replace(enc_params=enc_params), None)
-        n_bad = jax.numpy.sum(col.bad).astype(jax.numpy.int32)
         # the rewards and latents are only for the metrics: not handed on
         return (col._replace(r=None, lat=None, entropy=None, bad=None),
-                phases.collect_metrics(col), rest.iteration + 1, rest.bad_episodes + n_bad)
+                phases.collect_metrics(col))
 
     def q(agent, buffer, enc_params, k_q):
         return phases.q(agent, buffer, enc_params, k_q, None)
@@ -101,14 +98,12 @@ def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None
 
     def step(state):
         enc_in = jax.device_put((state.enc_params, state.enc_opt), to1)
-        col, m, it, n_bad = collect_p(state.replace(enc_params=None, enc_opt=None),
-                                      state.enc_params)
+        col, m = collect_p(state.replace(enc_params=None, enc_opt=None), state.enc_params)
         enc_out = enc_p(*enc_in, *jax.device_put((col.feat, col.a, col.c, col.k_enc), to1))
         agent, q_m = q_p(col.agent, col.buffer, state.enc_params, col.k_q)
         enc_params, enc_opt, enc_m = jax.device_put(enc_out, to0)
-        new = TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt,
-                         buffer=col.buffer, key=col.key, iteration=it, bad_episodes=n_bad)
-        # keys in order, as one program's output dict has them
-        return new, dict(sorted({**m, **q_m, **enc_m}.items()))
+        # metric keys in order, as one program's output dict has them
+        return (phases.finish(col, agent, enc_params, enc_opt),
+                dict(sorted({**m, **q_m, **enc_m}.items())))
 
     return step

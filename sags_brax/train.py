@@ -56,13 +56,15 @@ class Collected(NamedTuple):
     key: jax.Array        # the state's next key
     k_q: jax.Array
     k_enc: jax.Array
+    iteration: jax.Array  # the state's next counts
+    bad_episodes: jax.Array
 
 
 class Phases(NamedTuple):
     """``step`` in its parts: ``collect(ts, hp) -> Collected``; ``q(agent, buffer,
     enc_params, k_q, hp) -> (agent, metrics)`` and ``enc(enc_params, enc_opt, feat, a, c,
     k_enc, hp) -> (params, opt, metrics)``, which do not depend on each other;
-    ``collect_metrics(col)``; ``finish(ts, col, agent, enc_params, enc_opt)`` the next
+    ``collect_metrics(col)``; ``finish(col, agent, enc_params, enc_opt)`` the next
     state (``sags_brax.overlap`` runs q and enc side by side on two devices)."""
     collect: Any
     q: Any
@@ -212,7 +214,9 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             r, lat = rewards(ts.enc_params, feat, a, c, r_scale)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, r)
         return Collected(agent=agent, buffer=buffer, feat=feat, a=a, c=c, r=r, lat=lat,
-                         entropy=entropy, bad=bad, key=key, k_q=k_q, k_enc=k_enc)
+                         entropy=entropy, bad=bad, key=key, k_q=k_q, k_enc=k_enc,
+                         iteration=ts.iteration + 1,
+                         bad_episodes=ts.bad_episodes + jnp.sum(bad).astype(jnp.int32))
 
     def q_phase(agent, buffer: EpisodeBuffer, enc_params, k_q, hp=None):
         """``q_updates`` learner updates on minibatches of the buffer -> (agent, metrics)."""
@@ -272,17 +276,17 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             m["log_q"] = score.mean()
         return m
 
-    def finish(ts: TrainState, col: Collected, agent, enc_params, enc_opt) -> TrainState:
+    def finish(col: Collected, agent, enc_params, enc_opt) -> TrainState:
         return TrainState(agent=agent, enc_params=enc_params, enc_opt=enc_opt,
-                          buffer=col.buffer, key=col.key, iteration=ts.iteration + 1,
-                          bad_episodes=ts.bad_episodes + jnp.sum(col.bad).astype(jnp.int32))
+                          buffer=col.buffer, key=col.key, iteration=col.iteration,
+                          bad_episodes=col.bad_episodes)
 
     def step(ts: TrainState, hp=None):
         col = collect_phase(ts, hp)
         agent, q_m = q_phase(col.agent, col.buffer, ts.enc_params, col.k_q, hp)
         enc_params, enc_opt, enc_m = enc_phase(ts.enc_params, ts.enc_opt, col.feat, col.a,
                                                col.c, col.k_enc, hp)
-        new = finish(ts, col, agent, enc_params, enc_opt)
+        new = finish(col, agent, enc_params, enc_opt)
         return new, {**collect_metrics(col), **q_m, **enc_m}
 
     step.phases = Phases(collect=collect_phase, q=q_phase, enc=enc_phase,
