@@ -1,6 +1,6 @@
 """Train the SAGS agent on a fixed, known reward instead of SAGS's: a probe of the learner
-on a suite env, with everything else of ``sags-brax train`` unchanged (env, agent,
-buffer, relabelling, config, logs, checkpoints).
+on a suite env (Brax's: ``ant``, ``halfcheetah``, ...), with everything else of
+``sags-brax train`` unchanged (env, agent, buffer, relabelling, config, logs, checkpoints).
 
     python scripts/oracle_reward.py forward   train --env ant --skills 2 --iterations 60 --no-eval
     python scripts/oracle_reward.py direction train --env ant --skills 2 --iterations 60 --no-eval
@@ -12,8 +12,8 @@ buffer, relabelling, config, logs, checkpoints).
 - ``direction``: ``r = (dp . w / |w|) / dt`` with ``p`` the first two features (the
   torso's x, y), the velocity along the skill's direction (``--skills 2``; with more
   skills, along the direction of ``w``'s first two entries): SAGS's reward for an encoder
-  that is the identity on the position plane, never trained (the best encoder there is
-  for coverage), so what is left is the skill-conditioned policy.
+  that is the identity on the position plane, never trained (an ideal encoder for
+  coverage), so what is left is the skill-conditioned policy.
 
 The logged ``reward`` is then the mean velocity in m/s along the asked direction, at the
 training temperature. The rewards replace the method's (``sags_brax.methods``) in the
@@ -44,7 +44,6 @@ def main(argv: list[str]) -> int:
 
     import sags_brax.train  # noqa: F401 (the module; sags_brax.train is also a function)
     from sags_brax.cli import main as cli_main
-    from sags_brax.envs import make
     from sags_brax.methods.sags import SAGS
 
     trainer = sys.modules["sags_brax.train"]
@@ -52,7 +51,7 @@ def main(argv: list[str]) -> int:
     class Oracle(SAGS):
         def __init__(self, config):
             super().__init__(config)
-            self.dt = float(make(config.env)._env.dt)
+            self.dt = float(trainer.make_env(config)._env.dt)  # a suite env's control step
 
         def init(self, key, feature_size):
             return {"z": jnp.zeros(())}  # a placeholder: nothing to learn
