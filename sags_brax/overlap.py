@@ -4,10 +4,14 @@ An iteration's policy updates (``train.Phases.q``) and encoder updates (``Phases
 start from the same collected batch and the encoder as it was before that batch (Sec.
 III-E: the rewards use it), and neither reads what the other computes. XLA's CPU backend
 runs one program on about one core (benchmarks/README.md, "One core of two"), while two
-host devices run two programs at once. So with two devices the step is three programs:
-the collection on device 0, then the policy updates on device 0 and the encoder's on
-device 1, side by side; the encoder's result comes back to device 0, where the whole
-state lives between steps (checkpoints, evals and resumes see the state as ever).
+host devices run two programs at once. So with two devices the step is four programs:
+the iteration's random draws (``train.Phases.draw``) and the collection on device 0, then
+the policy updates on device 0 and the encoder's on device 1, side by side; the encoder's
+result comes back to device 0, where the whole state lives between steps (checkpoints,
+evals and resumes see the state as ever). The draws are a program of their own because
+their random-number kernels were about 70% of the collection's compile time: on their
+own they compile with the brief programs' options (``compile_cache.quick``: -O1 for
+pure-jnp envs, which gives the same values as XLA's default there; docs/scale.md).
 
 Each program computes what its part of the one-program step computes, and a run gives
 bitwise the same numbers either way (tests/test_overlap.py). An Amoeba iteration at the
@@ -53,8 +57,8 @@ def _on(tree, device):
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sh), tree)
 
 
-def _compile(fn, args, name: str, donate: tuple[int, ...]):
-    return jax.jit(fn, donate_argnums=donate)
+def _compile(fn, args, name: str, donate: tuple[int, ...], options=None):
+    return jax.jit(fn, donate_argnums=donate, compiler_options=options)
 
 
 def _ahead(program, args):
@@ -64,16 +68,18 @@ def _ahead(program, args):
     return program.lower(*args).compile() if hasattr(program, "lower") else program
 
 
-def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None):
+def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None,
+              quick=None):
     """``step(state) -> (state, metrics)`` of ``phases`` (``train.make_train``'s
     ``step.phases``) over two devices, its programs compiled for ``like`` (a state, or its
-    shapes) by ``compile(fn, args, name, donate)`` (default: ``jax.jit``; the runner passes
-    ``compile_cache.compiled``). ``devices``: the two (default: the first two local)."""
+    shapes) by ``compile(fn, args, name, donate, options)`` (default: ``jax.jit``; the
+    runner passes ``compile_cache.compiled``), the draws' with ``quick`` as options.
+    ``devices``: the two (default: the first two local)."""
     d0, d1 = devices or jax.local_devices()[:2]
     to0, to1 = SingleDeviceSharding(d0), SingleDeviceSharding(d1)
 
-    def collect(rest, enc_params):
-        col = phases.collect(rest.replace(enc_params=enc_params), None)
+    def collect(rest, enc_params, draws):
+        col = phases.collect(rest.replace(enc_params=enc_params), None, draws)
         # the rewards and latents are only for the metrics: not handed on
         return (col._replace(r=None, lat=None, entropy=None, bad=None),
                 phases.collect_metrics(col))
@@ -86,19 +92,23 @@ def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None
 
     like = _on(like, d0)
     rest = like.replace(enc_params=None, enc_opt=None)
-    col = jax.eval_shape(collect, rest, like.enc_params)[0]
-    jobs = [(collect, (rest, like.enc_params), "step-collect", (0,)),
-            (q, (col.agent, col.buffer, like.enc_params, col.k_q), "step-q", (0,)),
+    draws = _on(jax.eval_shape(phases.draw, like.key), d0)
+    col = jax.eval_shape(collect, rest, like.enc_params, draws)[0]
+    jobs = [(phases.draw, (like.key,), "step-draw", (), quick),
+            (collect, (rest, like.enc_params, draws), "step-collect", (0,), None),
+            (q, (col.agent, col.buffer, like.enc_params, col.k_q), "step-q", (0,), None),
             (enc, _on((like.enc_params, like.enc_opt, col.feat, col.a, col.c, col.k_enc), d1),
-             "step-enc", (0, 1))]
+             "step-enc", (0, 1), None)]
     # compiled side by side (no cache: 4.0 s, against 4.2 to 4.3 s one after another and
-    # 3.9 s for the one-program step)
+    # 3.9 s for the one-program step, before the draws had a program of their own)
     with ThreadPoolExecutor(len(jobs), thread_name_prefix="sags-compile") as pool:
-        collect_p, q_p, enc_p = pool.map(lambda job: _ahead(compile(*job), job[1]), jobs)
+        draw_p, collect_p, q_p, enc_p = pool.map(
+            lambda job: _ahead(compile(*job), job[1]), jobs)
 
     def step(state):
         enc_in = jax.device_put((state.enc_params, state.enc_opt), to1)
-        col, m = collect_p(state.replace(enc_params=None, enc_opt=None), state.enc_params)
+        col, m = collect_p(state.replace(enc_params=None, enc_opt=None), state.enc_params,
+                           draw_p(state.key))
         enc_out = enc_p(*enc_in, *jax.device_put((col.feat, col.a, col.c, col.k_enc), to1))
         agent, q_m = q_p(col.agent, col.buffer, state.enc_params, col.k_q)
         enc_params, enc_opt, enc_m = jax.device_put(enc_out, to0)

@@ -260,8 +260,10 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
             # same run; sags_brax.overlap)
             def two_device_step(like):
                 return overlap.make_step(
-                    step_fn.phases, like, lambda fn, args, name, donate: compile_cache.compiled(
-                        fn, args, name, parts, classes, donate_argnums=donate, keep=keep))
+                    step_fn.phases, like, lambda fn, args, name, donate, options:
+                    compile_cache.compiled(fn, args, name, parts, classes,
+                                           donate_argnums=donate, keep=keep, options=options),
+                    quick=compile_cache.quick(env))
 
             step_future = _background(
                 lambda: two_device_step(jax.eval_shape(init_fn, *init_args)))

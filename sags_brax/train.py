@@ -42,6 +42,19 @@ class TrainState:
     bad_episodes: jax.Array  # int32: episodes dropped for a physics blow-up, in all
 
 
+class Draws(NamedTuple):
+    """An iteration's random draws before its collection (``Phases.draw``): a function of
+    the state's key alone, so a program of their own can make them (``sags_brax.overlap``:
+    compiled quickly, at -O1, beside the collection's at XLA's default)."""
+    key: jax.Array    # the state's next key
+    k_q: jax.Array
+    k_enc: jax.Array
+    a: jax.Array      # [E, n] the episodes' skills (A, C)
+    c: jax.Array
+    start: Any        # the envs' first states (a batch of ``env.reset``)
+    noise: jax.Array  # [T, E, ...] the actions' noise (``learner.noise``), one a step
+
+
 class Collected(NamedTuple):
     """What an iteration's collection hands to the policy and encoder updates."""
     agent: Any            # the learner's state, its observation statistics updated
@@ -61,11 +74,13 @@ class Collected(NamedTuple):
 
 
 class Phases(NamedTuple):
-    """``step`` in its parts: ``collect(ts, hp) -> Collected``; ``q(agent, buffer,
+    """``step`` in its parts: ``draw(key) -> Draws``; ``collect(ts, hp, draws=None) ->
+    Collected`` (its draws made from ``ts.key`` when not given); ``q(agent, buffer,
     enc_params, k_q, hp) -> (agent, metrics)`` and ``enc(enc_params, enc_opt, feat, a, c,
     k_enc, hp) -> (params, opt, metrics)``, which do not depend on each other;
     ``collect_metrics(col)``; ``finish(col, agent, enc_params, enc_opt)`` the next
     state (``sags_brax.overlap`` runs q and enc side by side on two devices)."""
+    draw: Any
     collect: Any
     q: Any
     enc: Any
@@ -163,19 +178,29 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             key=key, iteration=jnp.zeros((), jnp.int32),
             bad_episodes=jnp.zeros((), jnp.int32))
 
-    def collect(policy, key, alpha):
-        k_reset, k_skill, k_act = jax.random.split(key, 3)
+    def draw(key: jax.Array) -> Draws:
+        """The random draws of an iteration's collection: the env's random starts, the
+        skills, the actions' noise of every step (what ``learner.act`` would draw from
+        each step's key) and the keys of the updates."""
+        key, k_col, k_q, k_enc = jax.random.split(key, 4)
+        k_reset, k_skill, k_act = jax.random.split(k_col, 3)
         a, c = method.sample(k_skill, E)
-        w = a * c
-        state0 = by_row(jax.vmap(env.reset)(jax.random.split(k_reset, E)))
+        start = jax.vmap(env.reset)(jax.random.split(k_reset, E))
+        noise = jax.vmap(lambda k: learner.noise(k, E))(jax.random.split(k_act, T))
+        return Draws(key=key, k_q=k_q, k_enc=k_enc, a=a, c=c, start=start, noise=noise)
 
-        def body(state, k):
-            act, stored, ent = learner.act(policy, state.obs, w, k, alpha, alpha=alpha)
+    def collect(policy, d: Draws, alpha):
+        a, c = d.a, d.c
+        w = a * c
+        state0 = by_row(d.start)
+
+        def body(state, noise):
+            act, stored, ent = learner.act(policy, state.obs, w, None, alpha, alpha=alpha,
+                                           noise=by_row(noise))
             nxt = by_row(jax.vmap(env.step)(state, act))
             return nxt, (state.obs, jax.vmap(spec.features)(state), stored, ent)
 
-        last, (obs, feat, actions, entropy) = jax.lax.scan(body, state0,
-                                                           jax.random.split(k_act, T))
+        last, (obs, feat, actions, entropy) = jax.lax.scan(body, state0, d.noise)
         obs = jnp.concatenate([obs, last.obs[None]], axis=0)  # [T + 1, E, obs]
         feat = jnp.concatenate([feat, jax.vmap(spec.features)(last)[None]], axis=0)
         bad = last.info["bad"] > 0 if "bad" in last.info else jnp.zeros((E,), bool)
@@ -194,13 +219,14 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         upd, opt = scaled_update(enc_tx, enc_unit, hp, "encoder_lr", grads, opt, params)
         return (optax.apply_updates(params, upd), opt), (loss, aux)
 
-    def collect_phase(ts: TrainState, hp=None) -> Collected:
+    def collect_phase(ts: TrainState, hp=None, draws: Draws | None = None) -> Collected:
         """Collect an iteration's episodes, drop blow-ups, reward them with the encoder as
-        it was before this batch (Sec. III-E) and insert them into the buffer."""
-        key, k_col, k_q, k_enc = jax.random.split(ts.key, 4)
+        it was before this batch (Sec. III-E) and insert them into the buffer. ``draws``:
+        ``draw(ts.key)``, made here when not given."""
+        d = draw(ts.key) if draws is None else draws
         alpha = cfg.alpha if hp is None else hp["alpha"]
         r_scale = cfg.reward_scale if hp is None else hp["reward_scale"]
-        obs, feat, a, c, actions, entropy, bad = collect(learner.policy_params(ts.agent), k_col,
+        obs, feat, a, c, actions, entropy, bad = collect(learner.policy_params(ts.agent), d,
                                                          alpha)
         obs, feat, a, c, actions = drop_bad(bad, obs, feat, a, c, actions)
         agent = learner.observe(ts.agent, obs)
@@ -214,7 +240,7 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
             r, lat = rewards(ts.enc_params, feat, a, c, r_scale)
             buffer = ts.buffer.insert(obs, feat, a, c, actions, r)
         return Collected(agent=agent, buffer=buffer, feat=feat, a=a, c=c, r=r, lat=lat,
-                         entropy=entropy, bad=bad, key=key, k_q=k_q, k_enc=k_enc,
+                         entropy=entropy, bad=bad, key=d.key, k_q=d.k_q, k_enc=d.k_enc,
                          iteration=ts.iteration + 1,
                          bad_episodes=ts.bad_episodes + jnp.sum(bad).astype(jnp.int32))
 
@@ -289,6 +315,6 @@ def make_train(config: Config, env=None, relabel_pass: str | None = None, mesh=N
         new = finish(col, agent, enc_params, enc_opt)
         return new, {**collect_metrics(col), **q_m, **enc_m}
 
-    step.phases = Phases(collect=collect_phase, q=q_phase, enc=enc_phase,
+    step.phases = Phases(draw=draw, collect=collect_phase, q=q_phase, enc=enc_phase,
                          collect_metrics=collect_metrics, finish=finish)
     return init, step

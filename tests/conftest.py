@@ -30,6 +30,23 @@ def pytest_configure(config):
     compile_cache.enable(path)
 
 
+def assert_noise_drawn_ahead_acts_as_the_key(learner, params, obs, w, temperatures):
+    """``learner.act`` on ``learner.noise(key, batch)`` gives, at each temperature, the
+    actions, stored actions and entropies of ``act`` on ``key`` (the trainer's collection
+    draws each step's noise ahead); returns the last temperature's with that noise."""
+    import jax
+    import numpy as np
+
+    key = jax.random.PRNGKey(3)
+    noise = learner.noise(key, obs.shape[0])
+    for t in temperatures:
+        by_key = learner.act(params, obs, w, key, t)
+        ahead = learner.act(params, obs, w, None, t, noise=noise)
+        for x, y in zip(by_key, ahead, strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    return noise, ahead
+
+
 def tiny_config(**changes):
     """A config that trains in a second or two: for tests of plumbing, not of quality."""
     from sags_brax.config import Config

@@ -79,3 +79,20 @@ def test_tuned_temperature_reaches_the_target_entropy():
     alpha = float(metrics["alpha"][-1])
     want_alpha = 2 * C * math.exp(2 * -1.5) / (2 * math.pi * math.e)
     assert 0.5 * want_alpha < alpha < 2.0 * want_alpha, (alpha, want_alpha)
+
+
+def test_noise_drawn_ahead_gives_the_keys_actions():
+    """The trainer's collection draws each step's noise ahead (``learner.noise``); acting
+    on it gives the actions and entropies of acting on the key."""
+    from conftest import assert_noise_drawn_ahead_acts_as_the_key
+
+    learner = SACLearner(Config(skills=2, alpha=0.1, hidden_layers=1, hidden_size=16),
+                         SimpleNamespace(observation_size=3, action_size=2))
+    params = learner.policy_params(learner.init(jax.random.PRNGKey(0)))
+    obs = jax.random.normal(jax.random.PRNGKey(1), (16, 3))
+    w = jax.random.normal(jax.random.PRNGKey(2), (16, 2))
+    noise, ahead = assert_noise_drawn_ahead_acts_as_the_key(
+        learner, params, obs, w, (0.0, 0.05, jnp.float32(0.1), 0.1))
+    assert noise.shape == (16, 2)
+    other = learner.act(params, obs, w, None, 0.1, noise=learner.noise(jax.random.PRNGKey(4), 16))
+    assert not np.allclose(np.asarray(other[0]), np.asarray(ahead[0]))

@@ -81,3 +81,24 @@ def test_td_learning_recovers_probe_soft_q_values():
     np.testing.assert_allclose(q, q_star, atol=0.05)
     # and the answer is not trivial: staying in state 0 is worth much more than leaving
     assert q_star[0, 0] - q_star[0, 1] > 0.5
+
+
+def test_noise_drawn_ahead_gives_the_keys_actions():
+    """The trainer's collection draws each step's Gumbel noise ahead (``learner.noise``);
+    acting on it gives the actions, entropies and stored indices of acting on the key."""
+    from conftest import assert_noise_drawn_ahead_acts_as_the_key
+
+    from sags_brax import envs
+    from sags_brax.config import Config
+
+    env = envs.make("amoeba")
+    learner = soft_q.SoftQLearner(Config(skills=2, hidden_layers=1, hidden_size=16), env)
+    params = learner.policy_params(learner.init(jax.random.PRNGKey(0)))
+    obs = jax.random.normal(jax.random.PRNGKey(1), (64, env.observation_size))
+    w = jax.random.normal(jax.random.PRNGKey(2), (64, 2))
+    noise, ahead = assert_noise_drawn_ahead_acts_as_the_key(
+        learner, params, obs, w, (0.0, 0.3, jnp.float32(0.3), jnp.float32(0.0), 5.0))
+    assert noise.shape == (64, learner.table.shape[0])
+    # and the samples do depend on the noise at a temperature > 0
+    other = learner.act(params, obs, w, None, 5.0, noise=learner.noise(jax.random.PRNGKey(4), 64))
+    assert not np.array_equal(np.asarray(other[1]), np.asarray(ahead[1]))

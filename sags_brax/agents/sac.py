@@ -137,15 +137,22 @@ class SACLearner:
             [q_input(self._norm(stats, obs), w), action], -1))
 
     # -- acting --
-    def act(self, params, obs, w, key, temperature, alpha=None):
+    def noise(self, key: jax.Array, batch: int) -> jax.Array:
+        """The random input of ``act`` for ``batch`` observations, drawn ahead (the
+        trainer's collection draws a whole episode's at once): standard normal noise."""
+        return jax.random.normal(key, (batch, self.act_size))
+
+    def act(self, params, obs, w, key, temperature, alpha=None, noise=None):
         """Sample with the noise scaled by ``sqrt(min(temperature / alpha, 1))``;
         ``temperature`` 0 takes ``tanh(mu)`` (it may be a traced scalar). ``alpha`` is the
-        training temperature (default ``config.alpha``; a sweep member's own)."""
+        training temperature (default ``config.alpha``; a sweep member's own). ``noise``
+        (``self.noise(key, batch)``) takes the place of ``key``: the same sample."""
         mean, log_std = self._dist(params["actor"], params["obs_stats"], obs, w)
         t = jnp.asarray(temperature, jnp.float32)
         ref = self.cfg.alpha if alpha is None else alpha
         scale = jnp.sqrt(jnp.clip(t / ref, 0.0, 1.0))
-        u = mean + scale * jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        eps = jax.random.normal(key, mean.shape) if noise is None else noise
+        u = mean + scale * jnp.exp(log_std) * eps
         a = jnp.tanh(u)
         # entropy estimate of the acting distribution: -log pi(a) at the sample
         ent = -tanh_log_prob(u, mean, log_std + jnp.log(jnp.maximum(scale, 1e-6)))

@@ -27,13 +27,23 @@ def policy_entropy(q: jax.Array, alpha: float) -> jax.Array:
     return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
 
 
-def act(key: jax.Array, q: jax.Array, alpha: float) -> jax.Array:
+def act(key: jax.Array, q: jax.Array, alpha: float, noise=None) -> jax.Array:
     """Sample an action index from ``softmax(Q / alpha)``; ``alpha = 0`` acts greedily.
 
-    ``alpha`` is a Python float (static), so the greedy branch is chosen at trace time."""
+    ``alpha`` is a Python float (static), so the greedy branch is chosen at trace time.
+    ``noise``: Gumbel noise of ``q``'s shape drawn ahead (``SoftQLearner.noise``), in
+    place of ``key``."""
     if alpha == 0:
         return jnp.argmax(q, axis=-1)
-    return jax.random.categorical(key, q / alpha, axis=-1)
+    return _sample(key, q / alpha, noise)
+
+
+def _sample(key, logits, noise=None):
+    """``jax.random.categorical(key, logits)`` over the last axis, or with ``noise`` (its
+    ``jax.random.gumbel(key, logits.shape)``, drawn ahead) the same Gumbel-max draw."""
+    if noise is None:
+        return jax.random.categorical(key, logits, axis=-1)
+    return jnp.argmax(noise + logits, axis=-1)
 
 
 def td_loss(q_sa: jax.Array, reward: jax.Array, q_next_target: jax.Array, alpha: float,
@@ -83,19 +93,26 @@ class SoftQLearner:
     def q_values(self, params, obs, w):
         return self.net.apply(params, q_input(obs, w))
 
-    def act(self, params, obs, w, key, temperature, alpha=None):
+    def noise(self, key: jax.Array, batch: int) -> jax.Array:
+        """The random input of ``act`` for ``batch`` observations, drawn ahead (the
+        trainer's collection draws a whole episode's at once): Gumbel noise over the
+        actions, which ``jax.random.categorical`` draws from the same key."""
+        return jax.random.gumbel(key, (batch, self.table.shape[0]))
+
+    def act(self, params, obs, w, key, temperature, alpha=None, noise=None):
         """Sample from ``softmax(Q / temperature)``; ``temperature`` 0 acts greedily (it
         may be a traced scalar: one compiled rollout serves every temperature). ``alpha``
-        (the training temperature) is unused here; the SAC learner needs it."""
+        (the training temperature) is unused here; the SAC learner needs it. ``noise``
+        (``self.noise(key, batch)``) takes the place of ``key``: the same sample, the
+        Gumbel-max draw that ``jax.random.categorical`` makes."""
         q = self.q_values(params, obs, w)
         if isinstance(temperature, (int, float)):
-            idx = act(key, q, temperature)
+            idx = act(key, q, temperature, noise)
             ent = policy_entropy(q, temperature) if temperature > 0 else jnp.zeros(q.shape[:-1])
         else:
             t = jnp.asarray(temperature, jnp.float32)
             safe = jnp.where(t > 0, t, 1.0)
-            idx = jnp.where(t > 0, jax.random.categorical(key, q / safe, axis=-1),
-                            jnp.argmax(q, axis=-1))
+            idx = jnp.where(t > 0, _sample(key, q / safe, noise), jnp.argmax(q, axis=-1))
             ent = jnp.where(t > 0, policy_entropy(q, safe), 0.0)
         return self.table[idx], idx.astype(jnp.int32), ent
 
