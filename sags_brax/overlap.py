@@ -99,8 +99,8 @@ def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None
             (q, (col.agent, col.buffer, like.enc_params, col.k_q), "step-q", (0,), None),
             (enc, _on((like.enc_params, like.enc_opt, col.feat, col.a, col.c, col.k_enc), d1),
              "step-enc", (0, 1), None)]
-    # compiled side by side (no cache: 4.0 s, against 4.2 to 4.3 s one after another and
-    # 3.9 s for the one-program step, before the draws had a program of their own)
+    # compiled side by side (no cache, Amoeba's default: 4.95 s, against 7.91 s with the
+    # draws inside the collection's program; benchmarks/bench_compile.py)
     with ThreadPoolExecutor(len(jobs), thread_name_prefix="sags-compile") as pool:
         draw_p, collect_p, q_p, enc_p = pool.map(
             lambda job: _ahead(compile(*job), job[1]), jobs)

@@ -45,7 +45,7 @@ class TrainState:
 class Draws(NamedTuple):
     """An iteration's random draws before its collection (``Phases.draw``): a function of
     the state's key alone, so a program of their own can make them (``sags_brax.overlap``:
-    compiled quickly, at -O1, beside the collection's at XLA's default)."""
+    at -O1 for pure-jnp envs, beside the collection's at XLA's default)."""
     key: jax.Array    # the state's next key
     k_q: jax.Array
     k_enc: jax.Array
