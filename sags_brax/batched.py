@@ -51,18 +51,20 @@ class _Kernels:
         def pol(pp, ep):
             return ref.policy(pp, ep)
 
-        def rollouts(pp, ep, w, keys, starts, alpha, random, steps):
+        # the key is split into one per rollout inside the program: eagerly, each split
+        # is a program to compile (docs/scale.md, "The eval's random draws as one program")
+        def rollouts(pp, ep, w, key, starts, alpha, random, steps):
             self.traces["rollouts"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s, random))(
-                w, keys, starts)
+                w, jax.random.split(key, w.shape[0]), starts)
 
-        def plans(pp, ep, wps, keys, starts, radius, alpha, random, stop, max_steps, rule):
+        def plans(pp, ep, wps, key, starts, radius, alpha, random, stop, max_steps, rule):
             self.traces["plans"] += 1
             p = pol(pp, ep)
             return jax.vmap(lambda g, k, s: follow_waypoints(p, g, max_steps, radius, k, alpha,
                                                              rule, s, random, stop))(
-                wps, keys, starts)
+                wps, jax.random.split(key, wps.shape[0]), starts)
 
         self._options = compile_cache.quick(ref.env)  # -O1 for a pure-jnp env
         quick = functools.partial(jax.jit, compiler_options=self._options)
@@ -135,14 +137,14 @@ def _parts(structure) -> dict:
             "env": f"{env_cls.__module__}.{env_cls.__qualname__}", "opts": list(opts)}
 
 
-def _starts(agent, start, batch: int) -> jnp.ndarray:
+def _starts(agent, start, batch: int) -> np.ndarray | jax.Array:
     """Starts ``[batch, start_size]`` for ``env.reset_at``: the spec's default (zeros: the
     origin, heading 0) or ``start``, one for all or one per rollout; a start of only the
     position entries is padded with zeros."""
     spec = agent.env.spec
     size = spec.start_size
-    if start is None:
-        return jnp.zeros((batch, size), jnp.float32)
+    if start is None:  # numpy: an eager jnp.zeros is a program to compile
+        return np.zeros((batch, size), np.float32)
     s = np.asarray(start, np.float32)
     if s.ndim == 1:
         s = np.broadcast_to(s, (batch, s.shape[0]))
@@ -173,7 +175,7 @@ def rollouts(agent, w, steps: int, alpha: float, key=None, start=None,
     b = w.shape[0]
     key = jax.random.PRNGKey(0) if key is None else key
     out = kernels(agent).rollouts(agent.policy_params, agent.enc_params, w,
-                                  jax.random.split(key, b), _starts(agent, start, b),
+                                  key, _starts(agent, start, b),
                                   jnp.float32(alpha), jnp.bool_(random), steps=int(steps))
     return _host(out)
 
@@ -196,7 +198,7 @@ def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float =
     b = wps.shape[0]
     key = jax.random.PRNGKey(0) if key is None else key
     recs, reached = kernels(agent).plans(agent.policy_params, agent.enc_params, wps,
-                                         jax.random.split(key, b), _starts(agent, start, b),
+                                         key, _starts(agent, start, b),
                                          jnp.float32(radius), jnp.float32(alpha),
                                          jnp.bool_(random), jnp.bool_(on_arrival == "stop"),
                                          max_steps=int(max_steps), rule=rule)

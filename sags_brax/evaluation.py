@@ -33,6 +33,7 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
 
 from __future__ import annotations
 
+import threading
 from dataclasses import asdict
 
 import jax
@@ -41,6 +42,9 @@ import numpy as np
 from sags_brax.envs.spec import EvalProtocol
 
 __all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
+
+_DRAWS: dict = {}  # the eval's draws programs (``_draw_program``)
+_LOCK = threading.Lock()
 
 
 def coverage_fraction(xy: np.ndarray, grid: int = 20) -> float:
@@ -80,8 +84,10 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     again from the config's seed (the same numbers).
 
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
-    second seed's agent (and the untrained row) is evaluated without compiling again. Once
-    the kernels are compiled, the untrained row runs on a thread beside the rest."""
+    second seed's agent (and the untrained row) is evaluated without compiling again; the
+    random numbers come from one program shared by every agent that draws alike
+    (``_draw_program``). Once the kernels are compiled, the untrained row runs on a thread
+    beside the rest."""
     from concurrent.futures import ThreadPoolExecutor
 
     from sags_brax import batched
@@ -89,53 +95,97 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
-    key = jax.random.PRNGKey(seed)
-    k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = jax.random.split(key, 8)
     plan = spec.can_plan and p.goals > 0
+    tours = plan and tours and p.tours > 0
+    d = _draw_program(agent, p)(jax.random.PRNGKey(seed))
     out: dict = {}
 
     def goals_and_tours(random: bool) -> dict:
         if not plan:
             return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
                     "waypoint_done": None, "goal_rule": None}
-        goals = np.asarray(spec.sample_goals(k_goal, (p.goals, 1)))
+        goals = np.asarray(d["goals"])
         if not random and not agent.method.can_plan:
-            return best_of_k(agent, goals[:, 0], p, k_plan)
+            return best_of_k(agent, goals[:, 0], p, d["k_plan"])
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
-                                      p.rule, k_plan, random=random, on_arrival=p.on_arrival)
+                                      p.rule, d["k_plan"], random=random,
+                                      on_arrival=p.on_arrival)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
         res["goal_rule"] = "planner"
-        if p.tours > 0 and tours:
-            tour_goals = np.asarray(spec.sample_goals(k_tour, (p.tours, p.tour_waypoints)))
-            _, t_reached = batched.plans(agent, tour_goals, p.tour_steps, p.plan_alpha, p.radius,
-                                         p.rule, k_tour_run, random=random,
+        if tours:
+            _, t_reached = batched.plans(agent, d["tour_goals"], p.tour_steps, p.plan_alpha,
+                                         p.radius, p.rule, d["k_tour_run"], random=random,
                                          on_arrival=p.on_arrival)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
         return res
 
     res_goals = goals_and_tours(False)
     method = agent.method
-    a, c = method.sample(k_cov_z, p.coverage_skills, "exp")  # SAGS: Fig. 4's A ~ Exp(1)
-    w_cov = a * c
-    cov = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov)
-    a2, c2 = method.sample(k_lq_z, p.log_q_episodes)
-    lq = batched.rollouts(agent, a2 * c2, cfg.episode_length, cfg.alpha, k_lq)
+    cov = batched.rollouts(agent, d["w_cov"], p.coverage_steps, p.coverage_alpha, d["k_cov"])
+    lq = batched.rollouts(agent, d["w_lq"], cfg.episode_length, cfg.alpha, d["k_lq"])
     lat = np.asarray(agent.encode(lq["feat"][:, [0, -1]]))  # L(s_0), L(s_T)
-    score = method.score(a2, c2, lat[:, 0], lat[:, 1])
+    # eagerly, op by op: compiled as one program, the fused log sigmoid rounds otherwise
+    score = method.score(d["a_lq"], d["c_lq"], lat[:, 0], lat[:, 1])
     out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
     out.update(_spread(spec, cov["pos"]))
     out.update(res_goals)
     if chance:  # every kernel the untrained row needs is compiled by now (else twice)
         with ThreadPoolExecutor(1, thread_name_prefix="sags-untrained") as pool:
             untrained_row = pool.submit(_untrained, agent, seed, p, initial)
-            rnd = batched.rollouts(agent, w_cov, p.coverage_steps, p.coverage_alpha, k_cov,
-                                   random=True)
+            rnd = batched.rollouts(agent, d["w_cov"], p.coverage_steps, p.coverage_alpha,
+                                   d["k_cov"], random=True)
             out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
             out["untrained"] = untrained_row.result()
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
     return out
+
+
+def _draw_program(agent, p: EvalProtocol):
+    """The eval's random draws from its seed's key (``_draws``) as one program: eagerly,
+    each draw and split is a program of its own to compile, 2.5 s of a cold Amoeba eval
+    (docs/scale.md, "The eval's random draws as one program"). It is compiled at XLA's
+    default options, like the eager ops: bitwise the same numbers (tests/test_spec.py); at
+    -O1 (``compile_cache.quick``) METRA's unit skills and the goals' directions in 3-D came
+    out an ulp apart. Shared by every agent whose draws are the same: the key holds all
+    they depend on (the method and its skills, the attention SAGS samples with, the env's
+    position plane and protocol), not the agent's whole config, so the many configs of a
+    sweep or a test session compile it once."""
+    spec, cfg = agent.env.spec, agent.config
+    key = (type(agent.method), cfg.skills, cfg.attention, type(spec), spec.can_plan,
+           spec.bounds, spec.position_size, spec.protocol, p)
+    with _LOCK:
+        program = _DRAWS.get(key)
+        if program is None:
+            if len(_DRAWS) >= 16:
+                _DRAWS.pop(next(iter(_DRAWS)))
+            program = _DRAWS[key] = jax.jit(_draws(agent.method, spec, p))
+        return program
+
+
+def _draws(method, spec, p: EvalProtocol):
+    """``draws(key)``: every random number of an eval of protocol ``p`` from its seed's key
+    (``jax.random.PRNGKey(seed)``), by name: the keys of the rollouts and plans, the
+    coverage skills (``w_cov``), the log q skills (``a_lq``, ``c_lq``, ``w_lq``), the goals
+    and the tours' waypoints (where the env plans; the tours' whether or not this eval
+    tours, so that one program serves both)."""
+    plan = spec.can_plan and p.goals > 0
+
+    def draws(key):
+        k_goal, k_plan, k_cov_z, k_cov, k_lq_z, k_lq, k_tour, k_tour_run = \
+            jax.random.split(key, 8)
+        a, c = method.sample(k_cov_z, p.coverage_skills, "exp")  # SAGS: Fig. 4's A ~ Exp(1)
+        a_lq, c_lq = method.sample(k_lq_z, p.log_q_episodes)
+        d = {"k_plan": k_plan, "k_cov": k_cov, "k_lq": k_lq, "k_tour_run": k_tour_run,
+             "w_cov": a * c, "a_lq": a_lq, "c_lq": c_lq, "w_lq": a_lq * c_lq}
+        if plan:
+            d["goals"] = spec.sample_goals(k_goal, (p.goals, 1))
+            if p.tours > 0:
+                d["tour_goals"] = spec.sample_goals(k_tour, (p.tours, p.tour_waypoints))
+        return d
+
+    return draws
 
 
 def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:

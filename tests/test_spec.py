@@ -1,4 +1,5 @@
-"""The env contract (TaskSpec): goals, bounds, coverage by hand; a 3-D unbounded test env
+"""The env contract (TaskSpec): goals, bounds, coverage by hand; the eval's random draws,
+compiled as one program, against the same draws op by op; a 3-D unbounded test env
 through training, planning and eval; a physics blow-up dropped and counted."""
 
 import math
@@ -10,6 +11,7 @@ import pytest
 from brax.envs.base import Env, State
 
 import sags_brax
+from sags_brax import evaluation
 from sags_brax.agent import Agent
 from sags_brax.config import Config
 from sags_brax.envs.spec import EvalProtocol, TaskSpec
@@ -191,6 +193,46 @@ def test_3d_unbounded_env_trains_plans_and_evaluates():
         assert 0.0 <= ev[row]["goal_hit"] <= 1.0 and ev[row]["coverage_cells"] >= 1
     # random actions move: the random policy's rollouts leave the start
     assert ev["random_policy"]["displacement"] > 0.0
+
+
+@pytest.mark.parametrize("env_name, cfg", [
+    ("amoeba", dict(skills=8)),  # the default protocol: bounded goals, Exp(1) attention
+    ("amoeba", dict(skills=4, method="metra")),  # unit normal skills
+    ("amoeba", dict(skills=4, method="diayn")),  # one-hot skills, no planner
+    ("point3d", dict(attention="uniform")),  # goals at a distance in 3-D directions
+])
+def test_eval_draws_as_one_program_equal_the_draws_op_by_op(env_name, cfg):
+    """The eval draws its random numbers in one program (``evaluation._draw_program``, at
+    XLA's default options); op by op, as the eval drew them before, every number is
+    bitwise the same (the skills' L1 and unit normalisations, the goals' directions; at
+    -O1 the last two came out an ulp apart)."""
+    env = _point3d() if env_name == "point3d" else None
+    config = _tiny_config(**cfg) if env_name == "point3d" else Config(**cfg)
+    agent = Agent(config, None, None, env)  # the draws need no parameters
+    p = agent.env.spec.protocol
+    for seed in (0, 1011, 2**31 + 3):
+        key = jax.random.PRNGKey(seed)
+        one = evaluation._draw_program(agent, p)(key)
+        by_op = evaluation._draws(agent.method, agent.env.spec, p)(key)  # not jitted
+        assert set(one) == set(by_op)
+        if agent.env.spec.can_plan:
+            assert {"goals", "tour_goals"} <= set(one)
+        for k in one:
+            a, b = np.asarray(jax.random.key_data(one[k]) if k.startswith("k_") else one[k]), \
+                np.asarray(jax.random.key_data(by_op[k]) if k.startswith("k_") else by_op[k])
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), k
+
+
+def test_eval_draws_program_is_shared_by_configs_that_draw_alike():
+    """One compile serves agents whose draws agree (a sweep's learning rates, a test's
+    budgets), another skill count or protocol gets its own."""
+    a = Agent(Config(skills=8), None, None)
+    p = a.env.spec.protocol
+    prog = evaluation._draw_program(a, p)
+    assert evaluation._draw_program(Agent(Config(skills=8, lr=1e-3, num_envs=8), None, None,
+                                           a.env), p) is prog
+    assert evaluation._draw_program(Agent(Config(skills=3), None, None, a.env), p) is not prog
+    assert evaluation._draw_program(a, p.replace(goals=7)) is not prog
 
 
 def test_blown_up_episodes_are_dropped_and_counted():
