@@ -192,5 +192,6 @@ def load(run_dir: str) -> Agent:
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None:
         raise RunError(f"{run_dir!r} has no checkpoint yet (is the run still starting?)")
-    policy_params, enc_params = restore_params(ckpt, config)
-    return Agent(config, policy_params, enc_params)
+    env = make_env(config)
+    policy_params, enc_params = restore_params(ckpt, config, env)
+    return Agent(config, policy_params, enc_params, env)

@@ -89,36 +89,55 @@ def read_payload(path: str) -> bytes:
 def restore(path: str, template):
     """Restore a ``TrainState`` saved by ``save`` into the structure of ``template``."""
     payload = read_payload(path)
-    import jax
-    import numpy as np
-
     try:
         state = serialization.from_bytes(template, payload)
     except Exception as e:  # flax raises several types on a mismatched tree
-        raise CheckpointError(f"checkpoint {path!r} does not fit this config "
-                              f"({type(e).__name__}: {str(e)[:200]})") from None
-    # from_bytes keeps whatever shapes the file holds: check them against the config's
-    want = jax.tree_util.tree_leaves_with_path(template)
-    got = jax.tree.leaves(state)
-    for (where, a), b in zip(want, got, strict=True):
-        if np.shape(a) != np.shape(b):
-            raise CheckpointError(
-                f"checkpoint {path!r} does not fit this config: "
-                f"{jax.tree_util.keystr(where)} has shape {np.shape(b)}, the config needs "
-                f"{np.shape(a)}")
+        raise _misfit(path, e) from None
+    _check_shapes(path, template, state)
     return state
 
 
-def restore_params(path: str, config):
-    """``(policy_params, enc_params)`` from a checkpoint, for inference."""
+def restore_params(path: str, config, env=None):
+    """``(policy_params, enc_params)`` from a checkpoint, for inference (``env``: the
+    config's, if the caller has it). Only those two parts of the saved state are put into
+    the networks' structure, the same arrays ``restore`` gives: no template of the whole
+    ``TrainState`` (its replay buffer, an env reset traced) is built, which took 0.4 s of
+    loading an Amoeba run and 1.7 s of an Ant run."""
     import jax
 
-    from sags_brax.agents import make_learner
-    from sags_brax.train import make_env, make_train
+    from sags_brax.train import init_networks, make_env, make_networks
 
-    env = make_env(config)
-    init, _ = make_train(config, env)
-    template = jax.eval_shape(init, jax.random.PRNGKey(0))
-    template = jax.tree.map(lambda s: jax.numpy.zeros(s.shape, s.dtype), template)
-    state = restore(path, template)
-    return make_learner(config, env).policy_params(state.agent), state.enc_params
+    env = make_env(config) if env is None else env
+    nets = make_networks(config, env)
+    template = jax.eval_shape(lambda k: init_networks(nets, env.spec, k)[:2],
+                              jax.random.PRNGKey(0))
+    payload = read_payload(path)
+    try:
+        saved = serialization.msgpack_restore(payload)
+        agent, enc_params = (serialization.from_state_dict(t, saved[name]) for t, name in
+                             zip(template, ("agent", "enc_params"), strict=True))
+    except Exception as e:  # flax raises several types on a mismatched tree
+        raise _misfit(path, e) from None
+    _check_shapes(path, template, (agent, enc_params))
+    return nets.learner.policy_params(agent), enc_params
+
+
+def _misfit(path: str, e: Exception) -> CheckpointError:
+    return CheckpointError(f"checkpoint {path!r} does not fit this config "
+                           f"({type(e).__name__}: {str(e)[:200]})")
+
+
+def _check_shapes(path: str, template, state) -> None:
+    """flax keeps whatever shapes the file holds: check them against the config's
+    (``template``: arrays or their shapes)."""
+    import jax
+    import numpy as np
+
+    want = jax.tree_util.tree_leaves_with_path(template)
+    got = jax.tree.leaves(state)
+    for (where, a), b in zip(want, got, strict=True):
+        if tuple(a.shape) != np.shape(b):
+            raise CheckpointError(
+                f"checkpoint {path!r} does not fit this config: "
+                f"{jax.tree_util.keystr(where)} has shape {np.shape(b)}, the config needs "
+                f"{tuple(a.shape)}")

@@ -90,6 +90,21 @@ def test_corrupt_and_truncated_checkpoints_are_refused(tmp_path, tiny_run, capsy
     assert "not a sags_brax checkpoint" in capsys.readouterr().err
 
 
+def test_loading_a_run_reads_its_checkpoints_networks(tiny_run):
+    """``load`` reads only the networks out of the last checkpoint (no template of the
+    whole training state): bitwise the arrays of the whole state restored."""
+    from sags_brax.agents import make_learner
+
+    agent = sags_brax.load(tiny_run)
+    state = final_state(tiny_run)
+    want = (make_learner(agent.config, agent.env).policy_params(state.agent), state.enc_params)
+    got = (agent.policy_params, agent.enc_params)
+    assert jax.tree.structure(got) == jax.tree.structure(want)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
 def test_run_of_another_version_or_bad_config(tmp_path, tiny_run, capsys):
     import shutil
 
