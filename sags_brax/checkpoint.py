@@ -101,8 +101,8 @@ def restore_params(path: str, config, env=None):
     """``(policy_params, enc_params)`` from a checkpoint, for inference (``env``: the
     config's, if the caller has it). Only those two parts of the saved state are put into
     the networks' structure, the same arrays ``restore`` gives: no template of the whole
-    ``TrainState`` (its replay buffer, an env reset traced) is built, which took 0.4 s of
-    loading an Amoeba run and 1.7 s of an Ant run."""
+    ``TrainState`` (its replay buffer, an env reset traced) is built: loading an Amoeba run
+    took 0.65 s with one, 0.19 s now, an Ant run 4.5 s and 3.0 s (docs/scale.md)."""
     import jax
 
     from sags_brax.train import init_networks, make_env, make_networks
