@@ -136,8 +136,8 @@ def _check_shapes(path: str, template, state) -> None:
     want = jax.tree_util.tree_leaves_with_path(template)
     got = jax.tree.leaves(state)
     for (where, a), b in zip(want, got, strict=True):
-        if tuple(a.shape) != np.shape(b):
+        if np.shape(a) != np.shape(b):
             raise CheckpointError(
                 f"checkpoint {path!r} does not fit this config: "
                 f"{jax.tree_util.keystr(where)} has shape {np.shape(b)}, the config needs "
-                f"{tuple(a.shape)}")
+                f"{np.shape(a)}")
