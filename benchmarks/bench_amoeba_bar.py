@@ -16,7 +16,10 @@ iterations (``--set stop_every=0``). Prints the wall
 time, iterations, training time and the eval against the bar (goal_hit >= 0.98,
 goal_end >= 0.95, goal_steps <= 40, coverage >= 0.75; eval seed = seed + 1000), the
 ratios to the default per seed, and the issue's goals (20 s cold, 12 s warm). Needs a
-quiet machine: every number is one process's wall clock.
+quiet machine: every number is one process's wall clock. Before the first run and after
+the last, it times this machine's speed (``machine_speed``: a bare chain of a default Q
+update's matrix products, ``bench_profile.bare_chain``): the VM's speed moves by up to
+1.6x from day to day, and the wall times with it, so a figure is read beside that speed.
 
 ``--sweep 8`` instead times ``sags-brax train --seeds 8 --seed S`` (8 seeds in one
 program over the cores, each member stopping when done) for each seed S, beside
@@ -68,6 +71,33 @@ def run(seed: int, extra: list[str], cache: str, out: str, env_extra=None,
     return {"wall": wall, **worst, "members": evs}
 
 
+def machine_speed(repeats: int = 7) -> float:
+    """GFLOP/s of a bare ``lax.scan`` chain of one iteration's Q-update matrix products at
+    the default config's shapes (``bench_profile.bare_chain``), the median of ``repeats``
+    timings after the compile: this machine's speed at the work that dominates a run."""
+    import statistics
+
+    import jax
+    from bench_profile import bare_chain, matmul_flops
+
+    from sags_brax.agents import make_learner
+    from sags_brax.config import Config
+    from sags_brax.train import make_env
+
+    cfg = Config()
+    env = make_env(cfg)
+    sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
+        [make_learner(cfg, env).table.shape[0]]
+    chain, args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
+    jax.block_until_ready(chain(*args))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(chain(*args))
+        ts.append(time.perf_counter() - t0)
+    return matmul_flops(sizes, cfg.batch_size, cfg.q_updates) / statistics.median(ts) / 1e9
+
+
 VARIANTS = {"default": [], "jax-cache": [], "one-program": [],
             "q200": ["--set", "q_updates=200"], "full": ["--set", "stop_every=0"]}
 ENVS = {"jax-cache": {"SAGS_BRAX_EXECUTABLES": "0"},
@@ -95,6 +125,7 @@ def main() -> None:
     print("| seed | run | cache | wall s | iterations | training s | goal_hit | goal_end | "
           f"goal_steps | coverage | {what} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
+    speeds = [machine_speed()]
     walls: dict = {}
     tmp = tempfile.mkdtemp(prefix="bench_bar_")
     try:
@@ -116,6 +147,10 @@ def main() -> None:
                                  f"{'yes' if at_bar else 'no'} |"), flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    speeds.append(machine_speed())
+    print(f"machine speed (bare chain of a default Q update's products): {speeds[0]:.1f} "
+          f"GFLOP/s before the runs, {speeds[1]:.1f} after (129 on 2026-12-15's fast VM, "
+          "80 on 2026-12-17's slow one)")
     for (name, phase), ws in walls.items():
         line = f"{name}, {phase}: " + ", ".join(f"{w:.1f}" for w in ws) + " s"
         base = walls.get(("default", phase))

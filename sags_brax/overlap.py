@@ -25,6 +25,7 @@ Used by ``runner.train`` for a single run on one device when a second device is 
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable
 
@@ -57,24 +58,32 @@ def _on(tree, device):
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sh), tree)
 
 
-def _compile(fn, args, name: str, donate: tuple[int, ...], options=None):
+def _compile(fn, args, name: str, donate: tuple[int, ...], options=None, key_args=None):
     return jax.jit(fn, donate_argnums=donate, compiler_options=options)
 
 
 def _ahead(program, args):
-    """``program`` compiled for ``args`` now (a jitted function, as ``compile_cache.
+    """``program`` compiled for ``args()`` now (a jitted function, as ``compile_cache.
     compiled`` gives for MJX envs, would compile at its first call, and again at the next
     for arguments committed to a device where the first were not)."""
-    return program.lower(*args).compile() if hasattr(program, "lower") else program
+    return program.lower(*args()).compile() if hasattr(program, "lower") else program
 
 
 def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None,
-              quick=None):
+              quick=None, key_args=None):
     """``step(state) -> (state, metrics)`` of ``phases`` (``train.make_train``'s
-    ``step.phases``) over two devices, its programs compiled for ``like`` (a state, or its
-    shapes) by ``compile(fn, args, name, donate, options)`` (default: ``jax.jit``; the
-    runner passes ``compile_cache.compiled``), the draws' with ``quick`` as options.
-    ``devices``: the two (default: the first two local)."""
+    ``step.phases``) over two devices, its programs compiled for ``like`` (a state, its
+    shapes, or a function that gives them) by ``compile(fn, args, name, donate, options,
+    key_args)`` (default: ``jax.jit``; the runner passes ``compile_cache.compiled``), the
+    draws' with ``quick`` as options. ``devices``: the two (default: the first two local).
+
+    Each program's arguments are abstract values traced from ``like`` (the collection
+    among them), and ``args`` is a function that traces them, once for the four: with
+    ``key_args`` (what determines ``like``'s types, e.g. the init's arguments when
+    ``like`` is the init's result, as ``compile_cache.compiled`` takes them), a warm run
+    whose four programs all load from the cache traces nothing: the step was ready 0.55
+    to 0.8 s sooner in a warm Amoeba run (0.33 to 0.53 s after ``make_train``, against
+    0.92 to 1.15 s, four pairs on 2026-12-17's slow VM)."""
     d0, d1 = devices or jax.local_devices()[:2]
     to0, to1 = SingleDeviceSharding(d0), SingleDeviceSharding(d1)
 
@@ -90,20 +99,38 @@ def make_step(phases, like, compile: Callable[..., Any] = _compile, devices=None
     def enc(enc_params, enc_opt, feat, a, c, k_enc):
         return phases.enc(enc_params, enc_opt, feat, a, c, k_enc, None)
 
-    like = _on(like, d0)
-    rest = like.replace(enc_params=None, enc_opt=None)
-    draws = _on(jax.eval_shape(phases.draw, like.key), d0)
-    col = jax.eval_shape(collect, rest, like.enc_params, draws)[0]
-    jobs = [(phases.draw, (like.key,), "step-draw", (), quick),
-            (collect, (rest, like.enc_params, draws), "step-collect", (0,), None),
-            (q, (col.agent, col.buffer, like.enc_params, col.k_q), "step-q", (0,), None),
-            (enc, _on((like.enc_params, like.enc_opt, col.feat, col.a, col.c, col.k_enc), d1),
-             "step-enc", (0, 1), None)]
+    traced, lock = {}, threading.Lock()
+
+    def args_of(name):
+        def args():
+            with lock:  # traced once, by the first program that compiles
+                if not traced:
+                    s = _on(like() if callable(like) else like, d0)
+                    rest = s.replace(enc_params=None, enc_opt=None)
+                    draws = _on(jax.eval_shape(phases.draw, s.key), d0)
+                    col = jax.eval_shape(collect, rest, s.enc_params, draws)[0]
+                    traced.update({
+                        "step-draw": (s.key,),
+                        "step-collect": (rest, s.enc_params, draws),
+                        "step-q": (col.agent, col.buffer, s.enc_params, col.k_q),
+                        "step-enc": _on((s.enc_params, s.enc_opt, col.feat, col.a, col.c,
+                                         col.k_enc), d1)})
+            return traced[name]
+        return args
+
+    jobs = [(phases.draw, "step-draw", (), quick), (collect, "step-collect", (0,), None),
+            (q, "step-q", (0,), None), (enc, "step-enc", (0, 1), None)]
+
+    def build(job):
+        fn, name, donate, options = job
+        args = args_of(name)
+        return _ahead(compile(fn, args if key_args is not None else args(), name, donate,
+                              options, key_args), args)
+
     # compiled side by side (no cache, Amoeba's default: 4.95 s, against 7.91 s with the
     # draws inside the collection's program; benchmarks/bench_compile.py)
     with ThreadPoolExecutor(len(jobs), thread_name_prefix="sags-compile") as pool:
-        draw_p, collect_p, q_p, enc_p = pool.map(
-            lambda job: _ahead(compile(*job), job[1]), jobs)
+        draw_p, collect_p, q_p, enc_p = pool.map(build, jobs)
 
     def step(state):
         enc_in = jax.device_put((state.enc_params, state.enc_opt), to1)

@@ -258,15 +258,17 @@ def train_members(configs: list[Config], outs: list[str | None], *, names=None,
         if not batched and overlap.usable(config, devices):
             # the encoder's updates on a second device beside the policy's (bitwise the
             # same run; sags_brax.overlap)
-            def two_device_step(like):
+            def two_device_step(like, key_args=None):
                 return overlap.make_step(
-                    step_fn.phases, like, lambda fn, args, name, donate, options:
+                    step_fn.phases, like, lambda fn, args, name, donate, options, key_args:
                     compile_cache.compiled(fn, args, name, parts, classes,
-                                           donate_argnums=donate, keep=keep, options=options),
-                    quick=compile_cache.quick(env))
+                                           donate_argnums=donate, key_args=key_args,
+                                           keep=keep, options=options),
+                    quick=compile_cache.quick(env), key_args=key_args)
 
+            # for init's result, keyed by init's arguments: traced only to compile
             step_future = _background(
-                lambda: two_device_step(jax.eval_shape(init_fn, *init_args)))
+                two_device_step, lambda: jax.eval_shape(init_fn, *init_args), init_args)
         else:
             step_future = _background(
                 compile_cache.compiled, step_fn,

@@ -1,4 +1,5 @@
-"""Shared test setup. CI runs ``pytest -m "not slow"`` on 2 cores within 20 minutes, and
+"""Shared test setup. CI runs ``pytest -m "not slow" -n 2 --dist loadfile`` (two
+pytest-xdist workers, each file's tests on one of them) on 2 cores within 20 minutes, and
 most of that time is tracing and compiling, not running: an MJX program (a suite env's
 step, rollout or plan) takes 10 to 12 s to trace and 13 to 24 s to compile there. So
 tests share what they compile: one jitted ``reset`` / ``step`` per env and module, one
@@ -23,6 +24,9 @@ def pytest_configure(config):
     from sags_brax import compile_cache
 
     path = os.environ.get("SAGS_BRAX_TEST_CACHE") or tempfile.mkdtemp(prefix="sags-jit-")
+    # pytest-xdist's workers start after this hook and inherit the environment: all of
+    # them then share this one cache, so a program is compiled once per session
+    os.environ["SAGS_BRAX_TEST_CACHE"] = path
     os.environ.setdefault("SAGS_BRAX_CACHE", path)  # the CLI's main() uses the same one
     # but not our executables: tests that count traces must not depend on what an earlier
     # test left on disk (tests/test_compile_cache.py turns them on where they are tested)

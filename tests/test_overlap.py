@@ -17,6 +17,8 @@ TWO_DEVICES = """
 import json, os, sys
 import jax, numpy as np
 import sags_brax
+from sags_brax import compile_cache
+compile_cache.enable()  # the test session's cache, $SAGS_BRAX_CACHE
 from sags_brax import overlap
 from sags_brax.runner import train
 from sags_brax.train import make_train
@@ -91,3 +93,46 @@ def test_when_a_run_takes_two_devices(changes, devices, available, expected, mon
     assert overlap.usable(tiny_config(**changes), devices, available) is expected
     monkeypatch.setenv(overlap.ENV_OFF, "0")
     assert overlap.usable(tiny_config(**changes), devices, available) is False
+
+
+def test_programs_loaded_whole_trace_nothing():
+    """With ``key_args`` (the runner's: init's arguments), ``make_step`` traces its
+    programs' arguments only when a program compiles, once for all four; a warm run whose
+    programs load from the cache traces none."""
+    import jax
+
+    from sags_brax.train import make_train
+
+    init, step = make_train(tiny_config())
+    traced = []
+
+    def like():
+        traced.append(1)
+        return jax.eval_shape(init, jax.random.PRNGKey(0))
+
+    dev = jax.devices()[0]
+    key_args = (jax.random.PRNGKey(0),)
+    asked = {}
+
+    def loaded(fn, args, name, donate, options, key_args):  # a program from disk
+        asked[name] = key_args
+        return (name,)
+
+    overlap.make_step(step.phases, like, loaded, devices=(dev, dev), key_args=key_args)
+    assert traced == [] and sorted(asked) == ["step-collect", "step-draw", "step-enc", "step-q"]
+    assert all(a is key_args for a in asked.values())
+
+    shapes = {}
+
+    def compiling(fn, args, name, donate, options, key_args):
+        shapes[name] = jax.tree.leaves(args())
+        return (name,)
+
+    overlap.make_step(step.phases, like, compiling, devices=(dev, dev), key_args=key_args)
+    assert traced == [1] and len(shapes) == 4
+    assert [x.shape for x in shapes["step-draw"]] == [(2,)]  # the state's key
+    # without key_args, the arguments themselves (traced as before)
+    kinds = set()
+    overlap.make_step(step.phases, like, lambda fn, args, *_: kinds.add(type(args)) or (),
+                      devices=(dev, dev))
+    assert traced == [1, 1] and kinds == {tuple}

@@ -23,6 +23,8 @@ TWO_DEVICES = """
 import json, sys
 import jax, numpy as np
 import sags_brax
+from sags_brax import compile_cache
+compile_cache.enable()  # the test session's cache, $SAGS_BRAX_CACHE
 from sags_brax.parallel import make_mesh, state_shardings
 from sags_brax.runner import train, train_members
 from sags_brax.train import make_train
