@@ -75,10 +75,7 @@ def machine_speed(repeats: int = 7) -> float:
     """GFLOP/s of a bare ``lax.scan`` chain of one iteration's Q-update matrix products at
     the default config's shapes (``bench_profile.bare_chain``), the median of ``repeats``
     timings after the compile: this machine's speed at the work that dominates a run."""
-    import statistics
-
-    import jax
-    from bench_profile import bare_chain, matmul_flops
+    from bench_profile import bare_chain, matmul_flops, timed
 
     from sags_brax.agents import make_learner
     from sags_brax.config import Config
@@ -89,13 +86,8 @@ def machine_speed(repeats: int = 7) -> float:
     sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
         [make_learner(cfg, env).table.shape[0]]
     chain, args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
-    jax.block_until_ready(chain(*args))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(chain(*args))
-        ts.append(time.perf_counter() - t0)
-    return matmul_flops(sizes, cfg.batch_size, cfg.q_updates) / statistics.median(ts) / 1e9
+    median = timed(chain, *args, repeats=repeats)[0]
+    return matmul_flops(sizes, cfg.batch_size, cfg.q_updates) / median / 1e9
 
 
 VARIANTS = {"default": [], "jax-cache": [], "one-program": [],
