@@ -10,7 +10,10 @@ iterations, then evaluates each seed at each checkpoint on eval seed ``--eval-se
 (goals other than the training seed's default eval) and prints, per iteration count,
 the mean and worst of goal_hit, goal_end, goal_steps, coverage and waypoints, and how
 many seeds meet the bar (issue #11: hit >= 0.98, end >= 0.95, steps <= 40, coverage
->= 0.75).
+>= 0.75). With ``--eval-seeds K`` each checkpoint is evaluated on the K eval seeds from
+``--eval-seed`` on, and the counts are of (training seed, eval seed) pairs: how often
+a run meets the bar on someone else's goals, which one eval seed per run measures
+coarsely.
 
 It also runs the in-run stopping rule's validation eval (``sags_brax.stopping``, eval
 seed = training seed + 2000) at each checkpoint and prints, per seed, where the rule
@@ -44,9 +47,13 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--every", type=int, default=5)
     p.add_argument("--eval-seed", type=int, default=11)
+    p.add_argument("--eval-seeds", type=int, default=1,
+                   help="evaluate each checkpoint on this many eval seeds from --eval-seed")
     p.add_argument("--out", default="runs/schedule")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
+    if args.eval_seeds < 1:
+        raise SystemExit(f"--eval-seeds must be >= 1, got {args.eval_seeds}")
 
     import sags_brax
     from sags_brax.agent import Agent
@@ -74,18 +81,23 @@ def main() -> None:
             it = int(ck.rsplit("_", 1)[1].split(".")[0])
             pp, ep = restore_params(ck, mcfg)
             ag = Agent(mcfg, pp, ep)
-            ev = sags_brax.evaluate(ag, seed=args.eval_seed, chance=False)
+            evs = [sags_brax.evaluate(ag, seed=args.eval_seed + j, chance=False)
+                   for j in range(args.eval_seeds)]
             val = validate(ag)
-            ev["validation"] = val
-            rows.setdefault(it, []).append(ev)
+            for ev in evs:
+                ev["validation"] = val
+            rows.setdefault(it, []).extend(evs)
             if stop is None and ((checks_at("amoeba", it, args.every) and val["passed"])
                                  or it == args.iterations):
-                stop = (it, ev)
+                stop = (it, evs)
         stops.append((name, *stop))
     keys = ("goal_hit", "goal_end", "goal_steps", "coverage", "waypoint_done")
-    print(f"{args.seeds} seeds from {args.seed}, {args.skills} skills, eval seed "
-          f"{args.eval_seed}; mean (worst) per iteration count")
-    print("| iterations | " + " | ".join(keys) + " | seeds at the bar |")
+    which = (f"eval seed {args.eval_seed}" if args.eval_seeds == 1 else
+             f"eval seeds {args.eval_seed} to {args.eval_seed + args.eval_seeds - 1}")
+    unit = "seeds" if args.eval_seeds == 1 else "(seed, eval seed) pairs"
+    print(f"{args.seeds} seeds from {args.seed}, {args.skills} skills, {which}; mean "
+          f"(worst) per iteration count")
+    print("| iterations | " + " | ".join(keys) + f" | {unit} at the bar |")
     print("|---" * (len(keys) + 2) + "|")
     table = {}
     for it in sorted(rows):
@@ -100,17 +112,27 @@ def main() -> None:
                      "validation": [e["validation"] for e in evs]}
         print(f"| {it} | " + " | ".join(cells) + f" | {ok}/{len(evs)} |")
     print(f"\nthe stopping rule (checked every {args.every} iterations, ceiling "
-          f"{args.iterations}): where each seed stops, and its eval on eval seed "
-          f"{args.eval_seed} there")
+          f"{args.iterations}): where each seed stops, and its eval on {which} there"
+          + ("" if args.eval_seeds == 1 else " (mean, worst; at the bar: how many)"))
     print("| seed | stops at | goal_hit | goal_end | goal_steps | coverage | at the bar |")
     print("|---|---|---|---|---|---|---|")
-    for name, it, ev in stops:
-        print(f"| {name} | {it} | {ev['goal_hit']:.3g} | {ev['goal_end']:.3g} | "
-              f"{ev['goal_steps']:.3g} | {ev['coverage']:.3g} | {'yes' if meets(ev) else 'no'} |")
+
+    def cell(evs, k):
+        v = [e[k] for e in evs]
+        if len(v) == 1:
+            return f"{v[0]:.3g}"
+        return f"{np.mean(v):.3g} ({max(v) if k == 'goal_steps' else min(v):.3g})"
+
+    for name, it, evs in stops:
+        ok = sum(meets(e) for e in evs)
+        at = ("yes" if ok else "no") if len(evs) == 1 else f"{ok}/{len(evs)}"
+        print(f"| {name} | {it} | " + " | ".join(cell(evs, k) for k in keys[:4]) + f" | {at} |")
     its = [s[1] for s in stops]
+    ok = sum(meets(e) for s in stops for e in s[2])
     print(f"mean stop {np.mean(its):.1f} iterations (min {min(its)}, max {max(its)}); "
-          f"{sum(meets(s[2]) for s in stops)}/{len(stops)} at the bar where they stop")
-    table["stops"] = {name: {"iteration": it, "bar": meets(ev)} for name, it, ev in stops}
+          f"{ok}/{len(stops) * args.eval_seeds} {unit} at the bar where they stop")
+    table["stops"] = {name: {"iteration": it, "bar": [meets(e) for e in evs]}
+                      for name, it, evs in stops}
     with open(os.path.join(args.out, "schedule.json"), "w") as fh:
         json.dump(table, fh, indent=1)
 
