@@ -3,11 +3,14 @@ limit, measured in one run.
 
     python benchmarks/bench_profile.py [--config author|default] [--repeats 5]
 
-Parts of one iteration (each jitted alone, timed after compile, median of ``--repeats``;
-the update loop and the bare chain below alternate, loop, chain, loop, ...):
-collection (the env and the policy, ``num_envs`` episodes), relabelling (the encoder over
-the buffer), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``), the
-encoder updates, and the host round trip of the metrics. Then the limits, at the same
+Parts of one iteration, through the step's own phases (``step.phases``, each jitted
+alone, timed after compile, median of ``--repeats``): the random draws, the collection
+(the env and the policy, ``num_envs`` episodes, with the relabelling of the buffer by the
+encoder), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``; it and
+the bare chain below alternate, loop, chain, loop, ...), the encoder updates, and the
+host round trip of the metrics. The two-device step (``sags_brax.overlap``) runs the
+encoder's updates beside the policy's, so its critical path is the draws, the
+collection and the longer of the two. Then the limits, at the same
 shapes: the update loop's throughput against a bare ``lax.scan`` chain of the same matrix
 products (per update and layer: the online and target forward ``x W``, the backward
 ``dY W^T`` and ``X^T dY``). Both do the same matrix-product FLOPs (counted from the
@@ -116,6 +119,16 @@ def main() -> None:
 
     key = jax.random.PRNGKey(1)
     t_step = timed(lambda s: jstep(s)[1], state, repeats=args.repeats)
+    ph = step.phases
+    draws = jax.jit(ph.draw)(state.key)
+    col = jax.jit(lambda s, d: ph.collect(s, None, d))(state, draws)
+    k_enc = jax.random.PRNGKey(2)
+    t_draw = timed(jax.jit(ph.draw), state.key, repeats=args.repeats)
+    t_col = timed(jax.jit(lambda s, d: ph.collect(s, None, d).buffer), state, draws,
+                  repeats=args.repeats)
+    t_enc = timed(jax.jit(lambda e, o, f, a, c: ph.enc(e, o, f, a, c, k_enc, None)[0]),
+                  state.enc_params, state.enc_opt, col.feat, col.a, col.c,
+                  repeats=args.repeats)
     sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
         [learner.table.shape[0]]
     chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
@@ -136,6 +149,13 @@ def main() -> None:
     print(f"policy update loop       {t_upd[0]:.3f} s ({t_upd[1]:.3f}-{t_upd[2]:.3f}) = "
           f"{t_upd[0] / t_step[0]:.0%} of the iteration; {f_upd / 1e9:.2f} GFLOP, "
           f"{f_upd / t_upd[0] / 1e9:.1f} GFLOP/s")
+    for name, t in (("random draws", t_draw), ("collection + relabel", t_col),
+                    ("encoder updates", t_enc)):
+        print(f"{name:24s} {t[0]:.3f} s ({t[1]:.3f}-{t[2]:.3f}) = "
+              f"{t[0] / t_step[0]:.0%} of the iteration")
+    path = t_draw[0] + t_col[0] + max(t_upd[0], t_enc[0])
+    print(f"two-device critical path {path:.3f} s (draws + collection + the longer of the "
+          f"policy's and the encoder's updates) = {path / t_step[0]:.0%} of the iteration")
     print(f"bare matmul chain        {t_chain[0]:.3f} s ({t_chain[1]:.3f}-{t_chain[2]:.3f}); "
           f"{f_chain / 1e9:.2f} GFLOP, {f_chain / t_chain[0] / 1e9:.1f} GFLOP/s")
     print(f"update loop / bare chain throughput: {t_chain[0] / t_upd[0]:.2f} (ratio of the "
