@@ -75,16 +75,12 @@ def machine_speed(repeats: int = 7) -> float:
     """GFLOP/s of a bare ``lax.scan`` chain of one iteration's Q-update matrix products at
     the default config's shapes (``bench_profile.bare_chain``), the median of ``repeats``
     timings after the compile: this machine's speed at the work that dominates a run."""
-    from bench_profile import bare_chain, matmul_flops, timed
+    from bench_profile import bare_chain, matmul_flops, timed, update_sizes
 
-    from sags_brax.agents import make_learner
     from sags_brax.config import Config
-    from sags_brax.train import make_env
 
     cfg = Config()
-    env = make_env(cfg)
-    sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
-        [make_learner(cfg, env).table.shape[0]]
+    sizes = update_sizes(cfg)
     chain, args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
     median = timed(chain, *args, repeats=repeats)[0]
     return matmul_flops(sizes, cfg.batch_size, cfg.q_updates) / median / 1e9

@@ -63,6 +63,17 @@ def matmul_flops(sizes, batch: int, updates: int) -> float:
                                                                   strict=True))
 
 
+def update_sizes(cfg: Config) -> list[int]:
+    """The widths of a Q update's layers for ``cfg``: the input (observation and skill),
+    the hidden layers and the action table."""
+    from sags_brax.agents import make_learner
+    from sags_brax.train import make_env
+
+    env = make_env(cfg)
+    return [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
+        [make_learner(cfg, env).table.shape[0]]
+
+
 def bare_chain(sizes, batch: int, updates: int):
     """A ``lax.scan`` of the update's matrix products at its shapes: per layer, the
     online and target forward ``x W``, and backward ``dY W^T`` and ``X^T dY``."""
@@ -102,37 +113,24 @@ def main() -> None:
     for _ in range(3):  # fill the buffer a little
         state, _ = jstep(state)
 
-    # the parts, through the same functions the step uses
-    from sags_brax.agents import make_learner
-    from sags_brax.train import make_env
-    env = make_env(cfg)
-    learner = make_learner(cfg, env)
-    buf = state.buffer
-
-    @jax.jit
-    def updates(agent, key):
-        idx = buf.sample_indices(key, (cfg.q_updates, cfg.batch_size))
-
-        def body(a, i):
-            return learner.update(a, buf.gather(*i))[0], ()
-        return jax.lax.scan(body, agent, idx)[0]
-
+    # the parts: the step's own phases, each a program of its own
+    ph = step.phases
     key = jax.random.PRNGKey(1)
     t_step = timed(lambda s: jstep(s)[1], state, repeats=args.repeats)
-    ph = step.phases
-    draws = jax.jit(ph.draw)(state.key)
-    col = jax.jit(lambda s, d: ph.collect(s, None, d))(state, draws)
-    k_enc = jax.random.PRNGKey(2)
-    t_draw = timed(jax.jit(ph.draw), state.key, repeats=args.repeats)
-    t_col = timed(jax.jit(lambda s, d: ph.collect(s, None, d).buffer), state, draws,
+    draw = jax.jit(ph.draw)
+    collect = jax.jit(lambda s, d: ph.collect(s, None, d))
+    draws = draw(state.key)
+    col = collect(state, draws)
+    t_draw = timed(draw, state.key, repeats=args.repeats)
+    t_col = timed(collect, state, draws, repeats=args.repeats)
+    t_enc = timed(jax.jit(lambda e, o, f, a, c, k: ph.enc(e, o, f, a, c, k, None)[0]),
+                  state.enc_params, state.enc_opt, col.feat, col.a, col.c, key,
                   repeats=args.repeats)
-    t_enc = timed(jax.jit(lambda e, o, f, a, c: ph.enc(e, o, f, a, c, k_enc, None)[0]),
-                  state.enc_params, state.enc_opt, col.feat, col.a, col.c,
-                  repeats=args.repeats)
-    sizes = [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \
-        [learner.table.shape[0]]
+    updates = jax.jit(lambda agent, buffer, enc, k: ph.q(agent, buffer, enc, k, None)[0])
+    sizes = update_sizes(cfg)
     chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
-    t_upd, t_chain, ratios = timed_pair(updates, (state.agent, key), chain, chain_args,
+    t_upd, t_chain, ratios = timed_pair(updates, (col.agent, col.buffer, state.enc_params,
+                                                  key), chain, chain_args,
                                         repeats=args.repeats)
     f_upd = f_chain = matmul_flops(sizes, cfg.batch_size, cfg.q_updates)
     _, m = jstep(state)
