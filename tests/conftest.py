@@ -14,16 +14,22 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import pytest  # noqa: E402
 
+_CREATED: list[str] = []  # the session's cache directory, when this process made it
+
 
 def pytest_configure(config):
     """Many tests compile the same small programs (each ``make_train`` is a new closure,
     so JAX's in-memory cache misses); JAX's persistent cache, in a directory fresh for
-    this session, compiles each once. ``SAGS_BRAX_COMPILE_CACHE=0`` turns it off."""
+    this session (removed at its end; ``SAGS_BRAX_TEST_CACHE=DIR`` uses and keeps DIR),
+    compiles each once. ``SAGS_BRAX_COMPILE_CACHE=0`` turns it off."""
     import tempfile
 
     from sags_brax import compile_cache
 
-    path = os.environ.get("SAGS_BRAX_TEST_CACHE") or tempfile.mkdtemp(prefix="sags-jit-")
+    path = os.environ.get("SAGS_BRAX_TEST_CACHE")
+    if not path:
+        path = tempfile.mkdtemp(prefix="sags-jit-")
+        _CREATED.append(path)
     # pytest-xdist's workers start after this hook and inherit the environment: all of
     # them then share this one cache, so a program is compiled once per session
     os.environ["SAGS_BRAX_TEST_CACHE"] = path
@@ -32,6 +38,15 @@ def pytest_configure(config):
     # test left on disk (tests/test_compile_cache.py turns them on where they are tested)
     os.environ.setdefault("SAGS_BRAX_EXECUTABLES", "0")
     compile_cache.enable(path)
+
+
+def pytest_unconfigure(config):
+    """Remove the session's cache directory (some hundred MB) if this process made it:
+    pytest-xdist's workers inherit its path and end before the process that made it."""
+    import shutil
+
+    for path in _CREATED:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def assert_noise_drawn_ahead_acts_as_the_key(learner, params, obs, w, temperatures):
