@@ -137,7 +137,7 @@ def main() -> None:
         shutil.rmtree(tmp, ignore_errors=True)
     speeds.append(machine_speed())
     print(f"machine speed (bare chain of a default Q update's products): {speeds[0]:.1f} "
-          f"GFLOP/s before the runs, {speeds[1]:.1f} after (72 to 149 on this VM class so "
+          f"GFLOP/s before the runs, {speeds[1]:.1f} after (72 to 154 on this VM class so "
           "far; the bar's goals held at 110 and more, not at 80: docs/scale.md)")
     for (name, phase), ws in walls.items():
         line = f"{name}, {phase}: " + ", ".join(f"{w:.1f}" for w in ws) + " s"
