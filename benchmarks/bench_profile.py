@@ -13,19 +13,20 @@ encoder's updates beside the policy's, so its critical path is the draws, the
 collection and the longer of the two. Then the limits, at the same
 shapes: the update loop's throughput against a bare ``lax.scan`` chain of the same matrix
 products (per update and layer: the online and target forward ``x W``, the backward
-``dY W^T`` and ``X^T dY``). Both do the same matrix-product FLOPs (counted from the
-shapes: XLA's cost analysis counts a loop body once), so the ratio of their times is the
-update loop's fraction of the bare chain's throughput.
+``dY W^T``, but for the first layer, and ``X^T dY``). Both do the same matrix-product
+FLOPs (counted from the shapes: XLA's cost analysis counts a loop body once; the script
+prints how many products each compiled program holds, which must match), so the ratio
+of their times is the update loop's fraction of the bare chain's throughput.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 
 from sags_brax.config import Config, author_config
 from sags_brax.train import make_train
@@ -56,11 +57,20 @@ def timed_pair(f, f_args, g, g_args, repeats: int):
     return stats(tf), stats(tg), [b / a for a, b in zip(tf, tg, strict=True)]
 
 
+def count_products(f, *args) -> int:
+    """The matrix products (``dot`` instructions) in ``f``'s compiled program for
+    ``args``: a loop body's products appear once."""
+    return len(re.findall(r" dot\(", f.lower(*args).compile().as_text()))
+
+
 def matmul_flops(sizes, batch: int, updates: int) -> float:
-    """Matrix-product FLOPs of ``updates`` updates: 4 products per layer (2 forward, 2
-    backward) of ``2 * batch * a * b`` each."""
-    return updates * 4 * sum(2.0 * batch * a * b for a, b in zip(sizes[:-1], sizes[1:],
-                                                                  strict=True))
+    """Matrix-product FLOPs of ``updates`` soft-Q updates, ``2 * batch * a * b`` a
+    product: per layer the online and the target forward ``x W`` and the weight gradient
+    ``X^T dY``, and for every layer but the first the input gradient ``dY W^T`` (the
+    observations' gradient is never formed)."""
+    pairs = list(zip(sizes[:-1], sizes[1:], strict=True))
+    products = sum(3 * a * b for a, b in pairs) + sum(a * b for a, b in pairs[1:])
+    return updates * 2.0 * batch * products
 
 
 def update_sizes(cfg: Config) -> list[int]:
@@ -75,30 +85,46 @@ def update_sizes(cfg: Config) -> list[int]:
 
 
 def bare_chain(sizes, batch: int, updates: int):
-    """A ``lax.scan`` of the update's matrix products at its shapes: per layer, the
-    online and target forward ``x W``, and backward ``dY W^T`` and ``X^T dY``."""
-    key = jax.random.PRNGKey(0)
-    ws = [jax.random.normal(key, (a, b)) * 0.05 for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
-    x0 = jax.random.normal(key, (batch, sizes[0]))
+    """A ``lax.scan`` of the update's matrix products at its shapes, and only those
+    (``matmul_flops``): per layer the online forward ``x W`` and the target network's
+    ``x' W'`` (its own weights and inputs), backward ``dY W^T`` (not for the first
+    layer) and ``X^T dY``, with no activations between them (XLA keeps all 19 products
+    of a 5-layer update; a ``tanh`` between layers made the chain 1.2x slower at the
+    default's shapes). Each step reads its own minibatch of inputs, as an update does,
+    so that XLA can neither merge the two forward passes nor hoist the target's out of
+    the loop. Before 2026-12-18 both passes started from one input through the same
+    weights, and XLA merged them: that chain ran 14 of the update's 19 products, and its
+    FLOP/s and the loop / chain ratio were counted as if it ran all 20 of
+    ``4 * layers``."""
+    key, k_t, k_x, k_x1 = jax.random.split(jax.random.PRNGKey(0), 4)
+    pairs = list(zip(sizes[:-1], sizes[1:], strict=True))
+    ws = [jax.random.normal(k, s) * 0.05 for k, s in zip(jax.random.split(key, len(pairs)),
+                                                          pairs, strict=True)]
+    wts = [jax.random.normal(k, s) * 0.05 for k, s in zip(jax.random.split(k_t, len(pairs)),
+                                                           pairs, strict=True)]
+    xs = jax.random.normal(k_x, (updates, batch, sizes[0]))
+    x1s = jax.random.normal(k_x1, (updates, batch, sizes[0]))
 
     @jax.jit
-    def run(ws, x0):
-        def body(ws, _):
-            x, xt, acts = x0, x0, []
-            for w in ws:
+    def run(ws, wts, xs, x1s):
+        def body(ws, inputs):
+            x, xt = inputs
+            acts = []
+            for w, wt in zip(ws, wts, strict=True):
                 acts.append(x)
-                x = jnp.tanh(x @ w)
-                xt = jnp.tanh(xt @ w)
+                x = x @ w
+                xt = xt @ wt
             dy = x - xt
             grads = []
-            for w, a in zip(reversed(ws), reversed(acts), strict=True):
-                grads.append(a.T @ dy)
-                dy = dy @ w.T
+            for i in reversed(range(len(ws))):
+                grads.append(acts[i].T @ dy)
+                if i:
+                    dy = dy @ ws[i].T
             ws = [w - 1e-6 * g for w, g in zip(ws, reversed(grads), strict=True)]
             return ws, ()
-        ws, _ = jax.lax.scan(body, ws, None, length=updates)
+        ws, _ = jax.lax.scan(body, ws, (xs, x1s))
         return ws
-    return run, (ws, x0)
+    return run, (ws, wts, xs, x1s)
 
 
 def main() -> None:
@@ -133,6 +159,8 @@ def main() -> None:
                                                   key), chain, chain_args,
                                         repeats=args.repeats)
     f_upd = f_chain = matmul_flops(sizes, cfg.batch_size, cfg.q_updates)
+    n_upd = count_products(updates, col.agent, col.buffer, state.enc_params, key)
+    n_chain = count_products(chain, *chain_args)
     _, m = jstep(state)
     jax.block_until_ready(m)
     t0 = time.perf_counter()
@@ -156,6 +184,8 @@ def main() -> None:
           f"policy's and the encoder's updates) = {path / t_step[0]:.0%} of the iteration")
     print(f"bare matmul chain        {t_chain[0]:.3f} s ({t_chain[1]:.3f}-{t_chain[2]:.3f}); "
           f"{f_chain / 1e9:.2f} GFLOP, {f_chain / t_chain[0] / 1e9:.1f} GFLOP/s")
+    print(f"matrix products compiled: update loop {n_upd}, bare chain {n_chain} (per "
+          f"update: {4 * (len(sizes) - 1) - 1} expected)")
     print(f"update loop / bare chain throughput: {t_chain[0] / t_upd[0]:.2f} (ratio of the "
           f"medians; per alternating pair {min(ratios):.2f} to {max(ratios):.2f}, median "
           f"{statistics.median(ratios):.2f})")
