@@ -137,7 +137,7 @@ def main() -> None:
         shutil.rmtree(tmp, ignore_errors=True)
     speeds.append(machine_speed())
     print(f"machine speed (bare chain of a default Q update's products): {speeds[0]:.1f} "
-          f"GFLOP/s before the runs, {speeds[1]:.1f} after (about 59 to 125 on this VM "
+          f"GFLOP/s before the runs, {speeds[1]:.1f} after (about 55 to 125 on this VM "
           "class so far: 72 to 154 on the chain before 2026-12-18, which ran 14 of the 19 "
           "products and counted 20; the bar's goals held at about 90 and more, not at 65: "
           "docs/scale.md)")
