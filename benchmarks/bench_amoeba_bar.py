@@ -19,7 +19,7 @@ ratios to the default per seed, and the issue's goals (20 s cold, 12 s warm). Ne
 quiet machine: every number is one process's wall clock. Before the first run and after
 the last, it times this machine's speed (``machine_speed``: a bare chain of a default Q
 update's matrix products, ``bench_profile.bare_chain``): the VM's speed moves by up to
-1.6x from day to day, and the wall times with it, so a figure is read beside that speed.
+2.3x from day to day, and the wall times with it, so a figure is read beside that speed.
 
 ``--sweep 8`` instead times ``sags-brax train --seeds 8 --seed S`` (8 seeds in one
 program over the cores, each member stopping when done) for each seed S, beside
