@@ -57,10 +57,10 @@ def timed_pair(f, f_args, g, g_args, repeats: int):
     return stats(tf), stats(tg), [b / a for a, b in zip(tf, tg, strict=True)]
 
 
-def count_products(f, *args) -> int:
-    """The matrix products (``dot`` instructions) in ``f``'s compiled program for
-    ``args``: a loop body's products appear once."""
-    return len(re.findall(r" dot\(", f.lower(*args).compile().as_text()))
+def count_products(compiled) -> int:
+    """The matrix products (``dot`` instructions) in a compiled program
+    (``jax.jit(f).lower(...).compile()``): a loop body's products appear once."""
+    return len(re.findall(r" dot\(", compiled.as_text()))
 
 
 def matmul_flops(sizes, batch: int, updates: int) -> float:
@@ -98,10 +98,12 @@ def bare_chain(sizes, batch: int, updates: int):
     ``4 * layers``."""
     key, k_t, k_x, k_x1 = jax.random.split(jax.random.PRNGKey(0), 4)
     pairs = list(zip(sizes[:-1], sizes[1:], strict=True))
-    ws = [jax.random.normal(k, s) * 0.05 for k, s in zip(jax.random.split(key, len(pairs)),
-                                                          pairs, strict=True)]
-    wts = [jax.random.normal(k, s) * 0.05 for k, s in zip(jax.random.split(k_t, len(pairs)),
-                                                           pairs, strict=True)]
+
+    def weights(k):
+        return [jax.random.normal(k_, s) * 0.05
+                for k_, s in zip(jax.random.split(k, len(pairs)), pairs, strict=True)]
+
+    ws, wts = weights(key), weights(k_t)
     xs = jax.random.normal(k_x, (updates, batch, sizes[0]))
     x1s = jax.random.normal(k_x1, (updates, batch, sizes[0]))
 
@@ -152,15 +154,17 @@ def main() -> None:
     t_enc = timed(jax.jit(lambda e, o, f, a, c, k: ph.enc(e, o, f, a, c, k, None)[0]),
                   state.enc_params, state.enc_opt, col.feat, col.a, col.c, key,
                   repeats=args.repeats)
-    updates = jax.jit(lambda agent, buffer, enc, k: ph.q(agent, buffer, enc, k, None)[0])
+    # both compiled once, ahead: the programs timed are the ones whose products are counted
+    upd_args = (col.agent, col.buffer, state.enc_params, key)
+    updates = jax.jit(lambda agent, buffer, enc, k: ph.q(agent, buffer, enc, k, None)[0]
+                      ).lower(*upd_args).compile()
     sizes = update_sizes(cfg)
     chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
-    t_upd, t_chain, ratios = timed_pair(updates, (col.agent, col.buffer, state.enc_params,
-                                                  key), chain, chain_args,
+    chain = chain.lower(*chain_args).compile()
+    t_upd, t_chain, ratios = timed_pair(updates, upd_args, chain, chain_args,
                                         repeats=args.repeats)
     f_upd = f_chain = matmul_flops(sizes, cfg.batch_size, cfg.q_updates)
-    n_upd = count_products(updates, col.agent, col.buffer, state.enc_params, key)
-    n_chain = count_products(chain, *chain_args)
+    n_upd, n_chain = count_products(updates), count_products(chain)
     _, m = jstep(state)
     jax.block_until_ready(m)
     t0 = time.perf_counter()

@@ -41,5 +41,5 @@ def test_chain_compiles_the_update_loops_products():
     # per layer 2 forward products and the weight gradient; the input gradient for every
     # layer but the first
     expected = 4 * (layers + 1) - 1
-    assert bench_profile.count_products(loop, state) == expected
-    assert bench_profile.count_products(chain, *args) == expected
+    assert bench_profile.count_products(loop.lower(state).compile()) == expected
+    assert bench_profile.count_products(chain.lower(*args).compile()) == expected
