@@ -7,12 +7,8 @@ For each seed, one after another in fresh processes: ``sags-brax train --env amo
 --skills 8 --seed S --quiet`` with the defaults (stopping when done, ``stop_every``; 100
 Q updates per iteration), first with an empty compilation cache (cold), then again with
 the cache it filled (warm). Beside it, each cold then warm in a cache of its own:
-``jax-cache``, the same with JAX's cache only (``SAGS_BRAX_EXECUTABLES=0``: no
-executables of ours, so a warm run traces and lowers the training step and the eval's
-kernels again, as before); ``one-program``, the step as one program on one core
-(``SAGS_BRAX_OVERLAP=0``: the encoder's updates not beside the policy's); ``q200``, the
-default before (``--set q_updates=200``); and ``full``, all of the ceiling's 50
-iterations (``--set stop_every=0``). Prints the wall
+``q200``, the default before (``--set q_updates=200``); and ``full``, all of the
+ceiling's 50 iterations (``--set stop_every=0``). Prints the wall
 time, iterations, training time and the eval against the bar (goal_hit >= 0.98,
 goal_end >= 0.95, goal_steps <= 40, coverage >= 0.75; eval seed = seed + 1000), the
 ratios to the default per seed, and the issue's goals (20 s cold, 12 s warm). Needs a
@@ -86,14 +82,13 @@ def machine_speed(repeats: int = 7) -> float:
     return matmul_flops(sizes, cfg.batch_size, cfg.q_updates) / median / 1e9
 
 
-VARIANTS = {"default": [], "jax-cache": [], "one-program": [],
-            "q200": ["--set", "q_updates=200"], "full": ["--set", "stop_every=0"]}
-ENVS = {"jax-cache": {"SAGS_BRAX_EXECUTABLES": "0"},
-        "one-program": {"SAGS_BRAX_OVERLAP": "0"}}
+VARIANTS = {"default": [], "q200": ["--set", "q_updates=200"],
+            "full": ["--set", "stop_every=0"]}
 
 
 def main() -> None:
-    from sags_brax.stopping import BARS, meets
+    from sags_brax.envs import info
+    from sags_brax.stopping import meets
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[7])
@@ -124,9 +119,9 @@ def main() -> None:
                     shutil.rmtree(cache, ignore_errors=True)
                     for phase in ("cold", "warm"):
                         ev = run(seed, VARIANTS[name], cache, os.path.join(tmp, "run"),
-                                 ENVS.get(name), args.sweep)
+                                 None, args.sweep)
                         walls.setdefault((name, phase), []).append(ev["wall"])
-                        at_bar = sum(meets(e, BARS["amoeba"]) for e in ev["members"])
+                        at_bar = sum(meets(e, info("amoeba").stopping.bar) for e in ev["members"])
                         print(f"| {seed} | {name} | {phase} | {ev['wall']:.1f} | "
                               f"{ev['iterations']} | {ev['train_wall_time']:.1f} | "
                               f"{ev['goal_hit']:.2f} | {ev['goal_end']:.2f} | "
@@ -140,7 +135,7 @@ def main() -> None:
           f"GFLOP/s before the runs, {speeds[1]:.1f} after (about 55 to 125 on this VM "
           "class so far: 72 to 154 on the chain before 2026-12-18, which ran 14 of the 19 "
           "products and counted 20; the bar's goals held at about 90 and more, not at 65: "
-          "docs/scale.md)")
+          "docs/speed.md)")
     for (name, phase), ws in walls.items():
         line = f"{name}, {phase}: " + ", ".join(f"{w:.1f}" for w in ws) + " s"
         base = walls.get(("default", phase))

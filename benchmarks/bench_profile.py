@@ -8,9 +8,7 @@ alone, timed after compile, median of ``--repeats``): the random draws, the coll
 (the env and the policy, ``num_envs`` episodes, with the relabelling of the buffer by the
 encoder), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``; it and
 the bare chain below alternate, loop, chain, loop, ...), the encoder updates, and the
-host round trip of the metrics. The two-device step (``sags_brax.overlap``) runs the
-encoder's updates beside the policy's, so its critical path is the draws, the
-collection and the longer of the two. Then the limits, at the same
+host round trip of the metrics. Then the limits, at the same
 shapes: the update loop's throughput against a bare ``lax.scan`` chain of the same matrix
 products (per update and layer: the online and target forward ``x W``, the backward
 ``dY W^T``, but for the first layer, and ``X^T dY``). Both do the same matrix-product
@@ -77,7 +75,7 @@ def update_sizes(cfg: Config) -> list[int]:
     """The widths of a Q update's layers for ``cfg``: the input (observation and skill),
     the hidden layers and the action table."""
     from sags_brax.agents import make_learner
-    from sags_brax.train import make_env
+    from sags_brax.build import make_env
 
     env = make_env(cfg)
     return [env.observation_size + cfg.skills] + [cfg.hidden_size] * cfg.hidden_layers + \

@@ -9,10 +9,8 @@ run for each seed in turn (compiled once, as a loop over seeds would reuse it). 
 steady-state seconds per iteration of all seeds together for both, their ratio (median and
 range over ``--repeats``), and each side's compile time. With ``--devices 2`` the seeds'
 program is split over two host devices (both cores; ``sags_brax.parallel``, the
-members on each device), against two one-by-one baselines: the step as one program on
-one device (as a plain ``sags-brax train`` ran before 2026-12-15, latest) and the step
-with its encoder updates on the second device (``sags_brax.overlap``, as a plain run on
-two cores does now); the ratio is printed against each.
+members on each device), against the step as one program on one device, one seed after
+another (what a plain ``sags-brax train`` runs).
 """
 
 from __future__ import annotations
@@ -61,17 +59,15 @@ def vmapped(cfg, seeds: int, devices: int = 1):
     return state, run, compile_s
 
 
-def sequential(cfg, seeds: int, two_devices: bool = False):
+def sequential(cfg, seeds: int):
     import jax
 
-    from sags_brax import overlap
     from sags_brax.train import make_train
 
     init, step = make_train(cfg)
     t0 = time.perf_counter()
     jinit = jax.jit(init)
-    jstep = overlap.make_step(step.phases, jax.eval_shape(init, jax.random.PRNGKey(0))) \
-        if two_devices else jax.jit(step, donate_argnums=0)
+    jstep = jax.jit(step, donate_argnums=0)
     states = []
     for s in range(seeds):
         st, m = jstep(jinit(jax.random.PRNGKey(s)))
@@ -112,13 +108,13 @@ def main() -> None:
     print(f"{args.seeds} seeds, {args.iterations} iterations, {args.repeats} repeats, seeds' "
           f"program on {args.devices} device(s) (seconds per iteration of all seeds; "
           "compile excluded)")
-    baselines = ["one program"] + (["two devices"] if args.devices > 1 else [])
+    baselines = ["one program"]
     print(f"{'config':<18} {'vmap s/it':>10} " + " ".join(
         f"{'one-by-one s/it, ' + b:>32} {'ratio':>7} {'range':>13}" for b in baselines)
         + f" {'compile vmap / seq s':>21}")
     for name, cfg in rows:
         v_state, v_run, v_compile = vmapped(cfg, args.seeds, args.devices)
-        seq = [sequential(cfg, args.seeds, b == "two devices") for b in baselines]
+        seq = [sequential(cfg, args.seeds) for _ in baselines]
         s_states = [s_[0] for s_ in seq]
         v_times, s_times = [], [[] for _ in seq]
         ratios = [[] for _ in seq]

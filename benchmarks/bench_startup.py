@@ -11,7 +11,7 @@ the repeats alternate with ``DIR`` put first on ``PYTHONPATH`` (a ``pip install
 --target DIR --no-deps`` of another version of a package) and it prints both and their
 ratio per pair. That is how the ml_dtypes pin was measured: ``pip install --target
 /tmp/mld_0.7.0 --no-deps ml_dtypes==0.7.0``, then ``--against /tmp/mld_0.7.0``
-(docs/scale.md, "A process's start").
+(docs/speed.md).
 """
 
 from __future__ import annotations

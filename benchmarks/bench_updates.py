@@ -7,7 +7,7 @@ fewer envs per iteration) in one process, fills each buffer with 3 iterations, t
 times one iteration of each in turn (default, variant, variant, ..., default, ...) and
 prints the median and the ratio to the default. Which of them learns as fast per
 iteration is another question, measured over seeds by ``scripts/amoeba_schedule.py``
-(docs/scale.md, "Half the Q updates").
+(docs/amoeba.md, "The schedule").
 """
 
 from __future__ import annotations

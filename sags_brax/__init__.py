@@ -18,7 +18,7 @@ import sys as _sys
 
 if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "sags-brax":
     # the command line's stderr is for progress and errors: XLA's C++ log would add three
-    # lines per program loaded from the compilation cache (sags_brax.compile_cache)
+    # lines per program loaded from the compilation cache (sags_brax.programs)
     _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 # mujoco.mjx prints "Failed to import warp" to stdout when its optional GPU backend is not

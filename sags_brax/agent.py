@@ -2,23 +2,19 @@
 
 from __future__ import annotations
 
-import functools
-import json
-import os
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sags_brax import compile_cache
-from sags_brax.config import Config, ConfigError, from_dict
+from sags_brax import batched
+from sags_brax.build import make_env, make_networks
+from sags_brax.config import Config
 from sags_brax.errors import InputError
 from sags_brax.planning import ATTENTION_RULES, make_policy
-from sags_brax.train import make_env, make_networks
-
-
-class RunError(InputError):
-    """A run directory is missing, incomplete or of another version."""
+from sags_brax.programs import eval_kernels, initial_params
+from sags_brax.rundir import RunDir
 
 
 class Agent:
@@ -65,8 +61,6 @@ class Agent:
         nearest ``goal``."""
         g = self.spec.check_points(goal, "goal")[0]
         check_run_args(steps=steps, alpha=alpha)
-        from sags_brax import batched
-
         ws = self.method.basis_skills(self.skills)
         recs = batched.rollouts(self, ws, int(steps), float(alpha), key, start)
         best = int(np.argmin(np.linalg.norm(recs["pos"][:, -1] - g, axis=-1)))
@@ -80,13 +74,11 @@ class Agent:
     def encode(self, features) -> jax.Array:
         """``L(s)`` for features ``[..., feature_size]`` (``env.spec.features``; for
         Amoeba's default ``xy``: x, y): ``[..., skills]``."""
-        from sags_brax import batched
-
         f = jnp.asarray(features, jnp.float32)
         if f.shape[-1:] != (self.spec.feature_size,):
             raise InputError(f"features must end in {self.spec.feature_size} entries "
                              f"({', '.join(self.spec.feature_names)}), got shape {f.shape}")
-        return batched.kernels(self).encode(self.enc_params, f)
+        return eval_kernels(self).encode(self.enc_params, f)
 
     def rollout(self, w, steps: int = 200, key=None, alpha: float = 0.01, start=None) -> dict:
         """Act under skill ``w = A * C`` (shape ``[skills]``) for ``steps`` steps from
@@ -97,8 +89,6 @@ class Agent:
             raise InputError(f"skill w has {w.shape[0]} entries; this agent has "
                              f"{self.skills} skills")
         check_run_args(steps=steps, alpha=alpha)
-        from sags_brax import batched  # the jitted kernels shared by agents of one structure
-
         recs = batched.rollouts(self, w[None], int(steps), float(alpha), key, start)
         return {k: v[0] for k, v in recs.items()}
 
@@ -123,8 +113,6 @@ class Agent:
             raise InputError(f"method {self.method.name} has no zero-shot planner; pick a "
                              "skill by rolling each out (Agent.best_skill)")
         wps = self.spec.check_points(waypoints, "waypoint")
-        from sags_brax import batched
-
         recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
                                       float(radius), rule, key, start, on_arrival=on_arrival)
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
@@ -143,26 +131,14 @@ class Agent:
 def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
     """The agent of ``config`` as initialised from ``seed`` (default ``config.seed``): what
     training starts from, the chance level of the eval's ``untrained`` row."""
-    from sags_brax.train import init_networks
-
     env = env if env is not None else make_env(config)
-    nets = make_networks(config, env)
-
-    # one cached program (as training's init), not dozens of eager ops
-    @functools.partial(jax.jit, compiler_options=compile_cache.quick(env))
-    def init(key):
-        state, enc_params, _ = init_networks(nets, env.spec, key)
-        return nets.learner.policy_params(state), enc_params
-
-    policy_params, enc_params = init(jax.random.PRNGKey(config.seed if seed is None else seed))
-    return Agent(config, policy_params, enc_params, env)
+    params = initial_params(config, env, config.seed if seed is None else seed)
+    return Agent(config, *params, env)
 
 
 def check_run_args(steps=None, alpha=None, radius=None) -> None:
     """A rollout length >= 1, an acting temperature finite and >= 0, an arrival radius
     finite and > 0; else a one-line ``InputError``."""
-    import math
-
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
                               or steps < 1):
         raise InputError(f"steps must be a whole number >= 1, got {steps!r}")
@@ -176,22 +152,9 @@ def check_run_args(steps=None, alpha=None, radius=None) -> None:
 
 
 def load(run_dir: str) -> Agent:
-    """Load the agent of a run directory written by ``sags-brax train``."""
-    from sags_brax.checkpoint import latest_checkpoint, restore_params
-
-    if not os.path.isdir(run_dir):
-        raise RunError(f"run directory {run_dir!r} does not exist")
-    cfg_path = os.path.join(run_dir, "config.json")
-    if not os.path.isfile(cfg_path):
-        raise RunError(f"{run_dir!r} is not a sags_brax run: it has no config.json")
-    try:
-        with open(cfg_path) as fh:
-            config = from_dict(json.load(fh))
-    except (json.JSONDecodeError, ConfigError) as e:
-        raise RunError(f"{cfg_path!r} is not a valid sags_brax config: {e}") from None
-    ckpt = latest_checkpoint(run_dir)
-    if ckpt is None:
-        raise RunError(f"{run_dir!r} has no checkpoint yet (is the run still starting?)")
+    """Load the agent of a run directory written by ``sags-brax train`` (its newest
+    checkpoint)."""
+    run = RunDir.existing(run_dir)
+    config = run.config()
     env = make_env(config)
-    policy_params, enc_params = restore_params(ckpt, config, env)
-    return Agent(config, policy_params, enc_params, env)
+    return Agent(config, *run.load_params(config, env), env)

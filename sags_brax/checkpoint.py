@@ -1,18 +1,17 @@
-"""Checkpoints: the whole ``TrainState`` as flax msgpack bytes, written atomically.
+"""Checkpoints as bytes: a pytree (the whole ``TrainState``) <-> flax msgpack bytes.
 
-flax serialization rather than orbax: one small file per checkpoint, written to a
-temporary name, fsynced and renamed into place (``os.replace`` is atomic on POSIX), so a
-crash mid-write never leaves a checkpoint that loads wrong; no background threads.
-Each file carries a SHA-256 of its payload, checked on load.
+flax serialization rather than orbax: one small file per checkpoint, with no background
+threads; ``RunDir`` (``sags_brax.rundir``) names the files and writes them atomically.
+The bytes carry a magic line and a SHA-256 of the payload, checked on load, so that a
+truncated or corrupt file is refused with one line instead of loading wrong.
 """
 
 from __future__ import annotations
 
-import glob
 import hashlib
-import os
-import re
 
+import jax
+import numpy as np
 from flax import serialization
 
 from sags_brax.errors import InputError
@@ -26,118 +25,65 @@ class CheckpointError(InputError):
     """A checkpoint is missing, truncated, corrupt or does not fit the config."""
 
 
-def checkpoint_path(run_dir: str, iteration: int) -> str:
-    return os.path.join(run_dir, "checkpoints", f"ckpt_{iteration:08d}.msgpack")
-
-
-def list_checkpoints(run_dir: str) -> list[str]:
-    files = glob.glob(os.path.join(run_dir, "checkpoints", "ckpt_*.msgpack"))
-    return sorted(f for f in files if re.search(r"ckpt_\d{8}\.msgpack$", f))
-
-
-def latest_checkpoint(run_dir: str) -> str | None:
-    files = list_checkpoints(run_dir)
-    return files[-1] if files else None
-
-
-def atomic_write(path: str, data: bytes) -> None:
-    if os.path.dirname(path):
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
-def save(run_dir: str, iteration: int, state, keep: int) -> str:
+def to_bytes(state) -> bytes:
+    """``state`` (a pytree of arrays) as checkpoint bytes."""
     payload = serialization.to_bytes(state)
-    digest = hashlib.sha256(payload).hexdigest().encode()
-    path = checkpoint_path(run_dir, iteration)
-    atomic_write(path, MAGIC + digest + b"\n" + payload)
-    for old in list_checkpoints(run_dir)[:-keep]:
-        os.remove(old)
-    return path
+    return MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload
 
 
-def read_payload(path: str) -> bytes:
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as e:
-        raise CheckpointError(f"cannot read checkpoint {path!r}: {e.strerror}") from None
+def payload_of(data: bytes, where: str) -> bytes:
+    """The checked payload of checkpoint bytes ``data`` (``where``: the file, for errors)."""
     head = len(MAGIC) + 65
     if data.startswith(OLD_MAGICS):
-        raise CheckpointError(f"checkpoint {path!r} was written by an older sags_brax "
+        raise CheckpointError(f"checkpoint {where!r} was written by an older sags_brax "
                               "(checkpoint format 1); retrain the run with this version")
     if not data.startswith(MAGIC) or len(data) < head:
-        raise CheckpointError(f"checkpoint {path!r} is not a sags_brax checkpoint or is "
+        raise CheckpointError(f"checkpoint {where!r} is not a sags_brax checkpoint or is "
                               "truncated")
     digest, payload = data[len(MAGIC):head - 1], data[head:]
     if hashlib.sha256(payload).hexdigest().encode() != digest:
-        raise CheckpointError(f"checkpoint {path!r} is corrupt or truncated (checksum "
+        raise CheckpointError(f"checkpoint {where!r} is corrupt or truncated (checksum "
                               "mismatch)")
     return payload
 
 
-def restore(path: str, template):
-    """Restore a ``TrainState`` saved by ``save`` into the structure of ``template``."""
-    payload = read_payload(path)
+def from_bytes(template, data: bytes, where: str):
+    """The pytree saved in ``data``, in the structure of ``template`` (arrays or their
+    shapes), every leaf's shape checked against it."""
+    payload = payload_of(data, where)
     try:
         state = serialization.from_bytes(template, payload)
     except Exception as e:  # flax raises several types on a mismatched tree
-        raise _misfit(path, e) from None
-    _check_shapes(path, template, state)
+        raise _misfit(where, e) from None
+    _check_shapes(where, template, state)
     return state
 
 
-def restore_params(path: str, config, env=None):
-    """``(policy_params, enc_params)`` from a checkpoint, for inference (``env``: the
-    config's, if the caller has it). Only those two parts of the saved state are put into
-    the networks' structure, the same arrays ``restore`` gives: no template of the whole
-    ``TrainState`` (its replay buffer, an env reset traced) is built: loading an Amoeba run
-    took 0.65 s with one, 0.19 s now, an Ant run 4.5 s and 3.0 s (docs/scale.md)."""
-    import jax
-
-    from sags_brax.train import init_networks, make_env, make_networks
-
-    env = make_env(config) if env is None else env
-    nets = make_networks(config, env)
-    template = jax.eval_shape(lambda k: init_networks(nets, env.spec, k)[:2],
-                              jax.random.PRNGKey(0))
-    payload = read_payload(path)
+def parts_from_bytes(templates: dict, data: bytes, where: str) -> dict:
+    """Only the named top-level parts of a saved state (``{name: template}``), without a
+    template of the rest: loading an agent reads its networks, not the replay buffer."""
+    payload = payload_of(data, where)
     try:
         saved = serialization.msgpack_restore(payload)
-        agent, enc_params = (serialization.from_state_dict(t, saved[name]) for t, name in
-                             zip(template, ("agent", "enc_params"), strict=True))
+        parts = {k: serialization.from_state_dict(t, saved[k]) for k, t in templates.items()}
     except Exception as e:  # flax raises several types on a mismatched tree
-        raise _misfit(path, e) from None
-    _check_shapes(path, template, (agent, enc_params))
-    return nets.learner.policy_params(agent), enc_params
+        raise _misfit(where, e) from None
+    _check_shapes(where, templates, parts)
+    return parts
 
 
-def _misfit(path: str, e: Exception) -> CheckpointError:
-    return CheckpointError(f"checkpoint {path!r} does not fit this config "
+def _misfit(where: str, e: Exception) -> CheckpointError:
+    return CheckpointError(f"checkpoint {where!r} does not fit this config "
                            f"({type(e).__name__}: {str(e)[:200]})")
 
 
-def _check_shapes(path: str, template, state) -> None:
-    """flax keeps whatever shapes the file holds: check them against the config's
-    (``template``: arrays or their shapes)."""
-    import jax
-    import numpy as np
-
+def _check_shapes(where: str, template, state) -> None:
+    """flax keeps whatever shapes the file holds: check them against the template's."""
     want = jax.tree_util.tree_leaves_with_path(template)
     got = jax.tree.leaves(state)
-    for (where, a), b in zip(want, got, strict=True):
+    for (path, a), b in zip(want, got, strict=True):
         if np.shape(a) != np.shape(b):
             raise CheckpointError(
-                f"checkpoint {path!r} does not fit this config: "
-                f"{jax.tree_util.keystr(where)} has shape {np.shape(b)}, the config needs "
+                f"checkpoint {where!r} does not fit this config: "
+                f"{jax.tree_util.keystr(path)} has shape {np.shape(b)}, the config needs "
                 f"{np.shape(a)}")

@@ -10,11 +10,36 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import sys
 
+import jax
+import numpy as np
+
+from sags_brax import parallel
+from sags_brax.agent import load
+from sags_brax.commands import compare, figures, render, reproduce
+from sags_brax.commands.args import (
+    UsageError,
+    check_count,
+    check_number,
+    check_rule,
+    parse_point,
+    parse_vector,
+    parse_waypoints,
+    split_cores,
+)
+from sags_brax.config import Config, load_json, parse_override
 from sags_brax.errors import InputError
+from sags_brax.evaluation import evaluate
+from sags_brax.fileio import atomic_write, write_json
+from sags_brax.hooks import DivergenceError
+from sags_brax.planning import ON_ARRIVAL
+from sags_brax.programs import enable_cache
+from sags_brax.runner import train
+from sags_brax.sweep import SUMMARY_KEYS, members, parse_grid, sweep
+
+COMMANDS = {"render": render, "figures": figures, "reproduce": reproduce, "compare": compare}
 
 VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
@@ -23,73 +48,7 @@ CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
                 ("seeds", "--seeds"), ("grid", "--grid"))
 
 
-class UsageError(InputError):
-    """A command-line argument has a bad value; the message names it and what is allowed."""
-
-
-def check_count(flag: str, value: int, lo: int = 1) -> int:
-    """An integer flag that must be >= ``lo``, else a ``UsageError`` naming it."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise UsageError(f"{flag} {value!r} is out of range; allowed: an integer >= {lo}")
-    return value
-
-
-def check_number(flag: str, value: float, *, positive: bool = False) -> float:
-    """A finite number flag, ``>= 0`` (or ``> 0`` with ``positive``), else a
-    ``UsageError`` naming it."""
-    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        allowed = "a finite number > 0" if positive else "a finite number >= 0"
-        raise UsageError(f"{flag} {value!r} is out of range; allowed: {allowed}")
-    return value
-
-
-def parse_point(text: str, what: str = "goal"):
-    """A point of an env's position plane, ``x,y`` (``x`` for 1-D envs): comma-separated
-    numbers; the env's spec checks their count and bounds once the run is loaded."""
-    parts = text.replace(" ", "").split(",")
-    try:
-        if not parts or not all(parts):
-            raise ValueError
-        return [float(p) for p in parts]
-    except ValueError:
-        raise UsageError(f"malformed {what} {text!r}: expected comma-separated numbers, one "
-                         "per position axis (e.g. 0.5,-0.3)") from None
-
-
-
-def parse_waypoints(text: str):
-    items = text.replace(";", " ").split()
-    if not items:
-        raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
-    pts = [parse_point(t, "waypoint") for t in items]
-    for t, pt in zip(items, pts, strict=True):
-        if len(pt) != len(pts[0]):
-            raise UsageError(f"malformed waypoint {t!r}: expected {len(pts[0])} numbers like "
-                             f"{items[0]!r}")
-    return pts
-
-
-def parse_vector(text: str, what: str):
-    try:
-        return [float(p) for p in text.replace(" ", "").split(",")]
-    except ValueError:
-        raise UsageError(f"malformed {what} {text!r}: expected comma-separated numbers") \
-            from None
-
-
-def check_rule(rule: str) -> str:
-    from sags_brax.planning import ATTENTION_RULES
-
-    if rule not in ATTENTION_RULES:
-        raise UsageError(f"unknown attention rule {rule!r}; allowed: "
-                         f"{', '.join(ATTENTION_RULES)}")
-    return rule
-
-
 def _config_epilog() -> str:
-    from sags_brax.config import Config
-
     lines = ["config fields (set with --set key=value or --config file.json):"]
     for f in dataclasses.fields(Config):
         if f.name == "version":
@@ -100,8 +59,6 @@ def _config_epilog() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from sags_brax.planning import ON_ARRIVAL  # loaded with the package anyway
-
     p = argparse.ArgumentParser(prog="sags-brax", description="SAGS skill discovery on "
                                 "Brax/MJX: train, evaluate, plan, render.")
     p.add_argument("--no-compile-cache", action="store_true", help="do not use JAX's "
@@ -128,9 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--devices", type=int, help="split the work over this many devices "
                    "(data parallel; a sweep's members). On CPU the command makes one XLA "
                    "host device a core (XLA_FLAGS=--xla_force_host_platform_device_count=N "
-                   "sets another count); default: 1 (a single Amoeba or planar run puts "
-                   "its encoder's updates on a second device), or every process's devices "
-                   "with --coordinator")
+                   "sets another count); default: 1 for a run, as many as divide the "
+                   "members for a sweep, every process's devices with --coordinator")
     t.add_argument("--coordinator", metavar="HOST:PORT", help="join a multi-process job "
                    "(jax.distributed): the address of process 0")
     t.add_argument("--num-processes", type=int, default=1, help="processes in the job")
@@ -174,35 +130,19 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", help="write the trajectory to this JSON file")
 
-    for name in ("render", "figures", "reproduce", "compare"):
-        mod = _optional_command(name)
-        if mod is not None:
-            mod.add_parser(sub)
+    for command in COMMANDS.values():
+        command.add_parser(sub)
     return p
-
-
-def _optional_command(name: str):
-    import importlib
-
-    try:
-        return importlib.import_module(f"sags_brax.commands.{name}")
-    except ModuleNotFoundError:
-        return None
 
 
 def cmd_train(args) -> int:
     if not args.coordinator:
-        # every core by default: a sweep splits its members over them, a single run puts
-        # its encoder's updates on the second (sags_brax.overlap)
+        # one XLA host device a core: a sweep splits its members over them (a single run
+        # uses one unless --devices asks for more)
         split_cores()
-    from sags_brax.config import Config, load_json, parse_override
-    from sags_brax.runner import train
-
     if args.devices is not None:
         check_count("--devices", args.devices)
     if args.coordinator:
-        from sags_brax import parallel
-
         check_count("--coordinator-timeout", args.coordinator_timeout)
         parallel.initialize(args.coordinator, args.num_processes, args.process_id,
                             timeout=args.coordinator_timeout)
@@ -244,29 +184,12 @@ def cmd_train(args) -> int:
     return 0
 
 
-def split_cores() -> None:
-    """Before JAX starts: one XLA host device per core (DESIGN.md: a CPU device runs on
-    about one core), unless ``XLA_FLAGS`` already sets a count. A no-op off CPU."""
-    from jax._src import xla_bridge  # no public way to ask whether JAX has started
-
-    flags = os.environ.get("XLA_FLAGS", "")
-    if xla_bridge.backends_are_initialized():
-        return  # too late (main() called in a process that already used JAX)
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count="
-                                   f"{os.cpu_count() or 1}").strip()
-
-
 def _train_sweep(args, config) -> int:
-    from sags_brax.sweep import SUMMARY_KEYS, members, parse_grid, sweep
-
     grid = parse_grid(args.grid)
     seeds = 1 if args.seeds is None else args.seeds
     mem = members(config, seeds, grid)  # every check before anything is written
     devices = args.devices
     if devices is None and not args.coordinator:
-        import jax
-
         # the members split over as many devices (cores) as divide their number
         devices = max(d for d in range(1, jax.device_count() + 1) if len(mem) % d == 0)
     out = args.out or os.path.join("runs", f"{_run_stem(config)}-sweep")
@@ -298,16 +221,12 @@ def _print_eval(ev) -> None:
 
 
 def cmd_eval(args) -> int:
-    from sags_brax.agent import load
-    from sags_brax.checkpoint import atomic_write
-    from sags_brax.evaluation import evaluate
-
     agent = load(args.run)
     protocol = None if args.on_arrival is None else \
         agent.spec.protocol.replace(on_arrival=args.on_arrival)
     ev = evaluate(agent, seed=args.seed, protocol=protocol)
     out = args.out or os.path.join(args.run, f"eval_seed{args.seed}.json")
-    atomic_write(out, json.dumps(ev, indent=2).encode())
+    write_json(out, ev)
     _print_eval(ev)
     return 0
 
@@ -321,12 +240,6 @@ def cmd_plan(args) -> int:
     check_rule(args.rule)
     wps = [parse_point(args.goal)] if args.goal else parse_waypoints(args.waypoints)
     start = parse_vector(args.start, "start") if args.start else None
-
-    import jax
-    import numpy as np
-
-    from sags_brax.agent import load
-
     agent = load(args.run)
     agent.spec.check_points(wps, "goal" if args.goal else "waypoint")
     radius = agent.spec.protocol.radius if args.radius is None else args.radius
@@ -343,8 +256,6 @@ def cmd_plan(args) -> int:
         res["first_arrival_step"] = int(hits[0]) if hits.size else None
     print(json.dumps(res))
     if args.out:
-        from sags_brax.checkpoint import atomic_write
-
         atomic_write(args.out, json.dumps({**res, "waypoints": wps,
                                            "positions": pos.tolist()}).encode())
     return 0
@@ -368,18 +279,14 @@ def main(argv: list[str] | None = None) -> int:
     no_cache = "--no-compile-cache" in argv  # accepted before or after the command
     argv = [a for a in argv if a != "--no-compile-cache"]
     args = build_parser().parse_args(argv)
-    from sags_brax.runner import DivergenceError
-
     if not no_cache:
-        from sags_brax import compile_cache
-
-        compile_cache.enable()
+        enable_cache()
 
     handlers = {"train": cmd_train, "eval": cmd_eval, "plan": cmd_plan}
     try:
         if args.command in handlers:
             return handlers[args.command](args)
-        return _optional_command(args.command).run(args)
+        return COMMANDS[args.command].run(args)
     except InputError as e:  # bad user input only: any other ValueError is a bug
         print(f"sags-brax: error: {e}", file=sys.stderr)
         return 2

@@ -12,7 +12,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from sags_brax import envs
 from sags_brax.errors import InputError
+from sags_brax.methods import METHOD_DEFAULTS
 
 CONFIG_VERSION = 1
 
@@ -20,43 +22,18 @@ CONFIG_VERSION = 1
 # that enter the trainer only as values, never as shapes or branches.
 SWEEPABLE = ("lr", "encoder_lr", "alpha", "lambda_l", "reward_scale")
 
-# Iterations measured to be enough (docs/scale.md, "The Amoeba bar": 8 training seeds
-# evaluated every 5 iterations on other goals; 50 put 8 of 8 at the bar, 30 put 7 of 8).
-# Everything else keeps the 250 the project's numbers were measured with: at 2 skills, 60
-# iterations put only 6 of 8 seeds at the bar.
-MEASURED_ITERATIONS = {("amoeba", 8): 50}
+# What unset iterations, Q updates and stopping resolve to where the env's schedule has
+# none (``EnvInfo.schedule``; Amoeba's at 8 skills: 50, 100 and 5): the project's numbers
+# were measured with 250 and 200, without stopping.
 DEFAULT_ITERATIONS = 250
-# Where stopping when done is on by default (sags_brax.stopping; docs/scale.md, "Stopping
-# when done": measured over training seeds on other goals). Elsewhere it is off.
-MEASURED_STOP_EVERY = {("amoeba", 8, "sags"): 5}
-# Q updates per iteration measured to be enough (docs/scale.md, "Half the Q updates": 100
-# put as many of 32 training seeds at the bar per iteration as 200, at 0.62 of the time
-# per iteration). Everything else keeps the 200 the project's numbers were measured with.
-MEASURED_Q_UPDATES = {("amoeba", 8): 100}
 DEFAULT_Q_UPDATES = 200
 
 
-def default_iterations(env: str, skills: int) -> int:
-    """The iterations an unset ``Config.iterations`` resolves to."""
-    return MEASURED_ITERATIONS.get((env, skills), DEFAULT_ITERATIONS)
-
-
-def default_q_updates(env: str, skills: int) -> int:
-    """The Q updates per iteration an unset ``Config.q_updates`` resolves to."""
-    return MEASURED_Q_UPDATES.get((env, skills), DEFAULT_Q_UPDATES)
-
-
-def default_stop_every(env: str, skills: int, method: str) -> int:
-    """What an unset ``Config.stop_every`` resolves to (0: no stopping rule)."""
-    return MEASURED_STOP_EVERY.get((env, skills, method), 0)
-
-
-def method_defaults(method: str) -> dict:
-    """The fields an unset value of which ``method`` resolves (``methods.METHOD_DEFAULTS``;
-    an unknown method resolves nothing and fails its field check)."""
-    from sags_brax.methods import METHOD_DEFAULTS
-
-    return dict(METHOD_DEFAULTS.get(method, {}))
+def resolved_schedule(env: str, skills: int, method: str) -> dict:
+    """What unset ``iterations``, ``q_updates`` and ``stop_every`` resolve to for ``env``
+    at ``skills`` skills with ``method``."""
+    return {"iterations": DEFAULT_ITERATIONS, "q_updates": DEFAULT_Q_UPDATES, "stop_every": 0,
+            **envs.info(env).schedule(skills, method)}
 
 
 class ConfigError(InputError):
@@ -91,7 +68,7 @@ class Config:
     iterations: int | None = _f(None, "training iterations (collect -> policy -> encoder); "
                                 "unset: the schedule measured for the env and skill count "
                                 "(50 for Amoeba at 8 skills, else 250; "
-                                "config.default_iterations)", lo=1, hi=10**7, kind=int)
+                                "sags_brax.envs.EnvInfo.schedule)", lo=1, hi=10**7, kind=int)
     stop_every: int | None = _f(None, "every this many iterations (from the env's first "
                                 "check on: 30 for Amoeba) evaluate on validation goals and "
                                 "stop once the env's rule holds (its quality bar with a "
@@ -138,7 +115,7 @@ class Config:
     batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
     q_updates: int | None = _f(None, "policy updates per iteration; unset: the number measured "
                                "for the env and skill count (100 for Amoeba at 8 skills, "
-                               "else 200; config.default_q_updates)", lo=0, hi=10**6, kind=int)
+                               "else 200; the env's schedule)", lo=0, hi=10**6, kind=int)
     buffer_size: int = _f(32000, "replay buffer capacity in transitions (whole episodes)",
                           lo=1, hi=10**8)
     target_period: int = _f(100, "Q updates between hard target-network refreshes "
@@ -162,38 +139,30 @@ class Config:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             _check_field(f, getattr(self, f.name))
-        if self.iterations is None:  # resolved once: to_dict() and run dirs hold the number
-            object.__setattr__(self, "iterations", default_iterations(self.env, self.skills))
-        if self.q_updates is None:  # likewise
-            object.__setattr__(self, "q_updates", default_q_updates(self.env, self.skills))
-        if self.stop_every is None:
-            object.__setattr__(self, "stop_every",
-                               default_stop_every(self.env, self.skills, self.method))
-        for k, v in method_defaults(self.method).items():  # likewise, by the method
-            if getattr(self, k) is None:
-                object.__setattr__(self, k, v)
-        from sags_brax import envs
-
-        if self.env not in envs.ENV_NAMES:
+        if self.env not in envs.REGISTRY:
             raise ConfigError(f"env: unknown env {self.env!r}; allowed: "
                               f"{', '.join(envs.ENV_NAMES)}")
-        if self.stop_every:
-            from sags_brax.stopping import RULES
-
-            if self.env not in RULES:
-                raise ConfigError(f"stop_every: env {self.env!r} has no stopping rule; "
-                                  f"allowed: {', '.join(RULES)} (or stop_every=0)")
-        kinds = envs.feature_kinds(self.env)
-        if self.encoder_features is not None and self.encoder_features not in kinds:
+        info = envs.info(self.env)
+        # unset fields resolved once: to_dict() and run dirs hold the numbers
+        resolved = {**resolved_schedule(self.env, self.skills, self.method),
+                    **METHOD_DEFAULTS.get(self.method, {})}
+        for k, v in resolved.items():
+            if getattr(self, k) is None:
+                object.__setattr__(self, k, v)
+        if self.stop_every and info.stopping is None:
+            having = [n for n, i in envs.REGISTRY.items() if i.stopping is not None]
+            raise ConfigError(f"stop_every: env {self.env!r} has no stopping rule; "
+                              f"allowed: {', '.join(having)} (or stop_every=0)")
+        if self.encoder_features is not None and self.encoder_features not in info.features:
             raise ConfigError(f"encoder_features: {self.encoder_features!r} is not a feature "
-                              f"of {self.env}; allowed: {', '.join(kinds)}")
-        backends = envs.backends(self.env)
-        if self.backend is not None and self.backend not in backends:
+                              f"of {self.env}; allowed: {', '.join(info.features)}")
+        if self.backend is not None and self.backend not in info.backends:
             raise ConfigError(f"backend: {self.env} has no backend {self.backend!r}; "
-                              f"allowed: {', '.join(backends)}")
-        if self.agent == "soft_q" and self.env not in ("amoeba", "planar"):
-            raise ConfigError(f"agent: soft_q needs an env with an action table (amoeba, "
-                              f"planar), not {self.env}; use sac or auto")
+                              f"allowed: {', '.join(info.backends)}")
+        if self.agent == "soft_q" and info.action_table is None:
+            tables = [n for n, i in envs.REGISTRY.items() if i.action_table is not None]
+            raise ConfigError(f"agent: soft_q needs an env with an action table "
+                              f"({', '.join(tables)}), not {self.env}; use sac or auto")
         if self.buffer_size < self.num_envs * self.episode_length:
             raise ConfigError(
                 f"buffer_size: {self.buffer_size} is smaller than one iteration of data "
@@ -224,7 +193,7 @@ class Config:
         ``lambda_L / sqrt(n)``. ``lambda_L = sqrt(8 / n)`` keeps their ratio at its value
         for 8 skills and lambda_L = 1, where the defaults were tuned. With lambda_L = 1
         at 2 skills the latent kept growing and coverage and goal steps fell short
-        (docs/amoeba_experiments.md, "How the defaults were chosen", two skills)."""
+        (docs/amoeba.md, "Two skills and lambda_L")."""
         if self.lambda_l is not None:
             return float(self.lambda_l)
         return math.sqrt(8.0 / self.skills)
@@ -242,16 +211,14 @@ class Config:
 
     @staticmethod
     def for_env(env: str, **changes) -> Config:
-        """The defaults for ``env`` (``sags_brax.envs.train_defaults``: Amoeba's are the
-        plain defaults; the suite's are SAC-sized), then ``changes``."""
-        from sags_brax.envs import train_defaults
-
+        """The defaults for ``env`` (its ``EnvInfo.train_defaults``: none for the arena
+        bodies, SAC-sized for the suite), then ``changes``."""
         try:
-            base = train_defaults(env)
-        except ValueError as e:
+            base = dict(envs.info(env).train_defaults)
+        except InputError as e:
             raise ConfigError(f"env: {e}") from None
         plain = Config().to_dict()
-        for k in ("iterations", "q_updates", "stop_every", *method_defaults("sags")):
+        for k in ("iterations", "q_updates", "stop_every", *METHOD_DEFAULTS["sags"]):
             plain.pop(k)  # unset: resolved for this env, skills, method
         return from_dict({**plain, **base, "env": env, **changes})
 
@@ -265,11 +232,11 @@ class Config:
         ``stop_every``)."""
         d = self.to_dict()
         if changes.get("method", self.method) != self.method:
-            for k, v in method_defaults(self.method).items():
+            for k, v in METHOD_DEFAULTS.get(self.method, {}).items():
                 if k not in changes and d[k] == v:
                     d[k] = None
-            if "stop_every" not in changes and d["stop_every"] == default_stop_every(
-                    self.env, self.skills, self.method):
+            stop = resolved_schedule(self.env, self.skills, self.method)["stop_every"]
+            if "stop_every" not in changes and d["stop_every"] == stop:
                 d["stop_every"] = None
         return from_dict({**d, **changes})
 

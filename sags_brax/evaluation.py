@@ -33,18 +33,17 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
 
 from __future__ import annotations
 
-import threading
 from dataclasses import asdict
 
 import jax
 import numpy as np
 
+from sags_brax import batched
+from sags_brax.agent import Agent, untrained
 from sags_brax.envs.spec import EvalProtocol
+from sags_brax.programs import eval_draws
 
 __all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
-
-_DRAWS: dict = {}  # the eval's draws programs (``_draw_program``)
-_LOCK = threading.Lock()
 
 
 def coverage_fraction(xy: np.ndarray, grid: int = 20) -> float:
@@ -86,12 +85,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     Rollouts go through ``sags_brax.batched``: one compile per agent structure, so a
     second seed's agent (and the untrained row) is evaluated without compiling again; the
     random numbers come from one program shared by every agent that draws alike
-    (``_draw_program``). Once the kernels are compiled, the untrained row runs on a thread
-    beside the rest."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from sags_brax import batched
-
+    (``_draw_program``)."""
     spec = agent.env.spec
     p = spec.protocol if protocol is None else protocol
     cfg = agent.config
@@ -130,13 +124,11 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
     out.update(_spread(spec, cov["pos"]))
     out.update(res_goals)
-    if chance:  # every kernel the untrained row needs is compiled by now (else twice)
-        with ThreadPoolExecutor(1, thread_name_prefix="sags-untrained") as pool:
-            untrained_row = pool.submit(_untrained, agent, seed, p, initial)
-            rnd = batched.rollouts(agent, d["w_cov"], p.coverage_steps, p.coverage_alpha,
-                                   d["k_cov"], random=True)
-            out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
-            out["untrained"] = untrained_row.result()
+    if chance:
+        rnd = batched.rollouts(agent, d["w_cov"], p.coverage_steps, p.coverage_alpha,
+                               d["k_cov"], random=True)
+        out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
+        out["untrained"] = _untrained(agent, seed, p, initial)
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
     return out
@@ -145,23 +137,14 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
 def _draw_program(agent, p: EvalProtocol):
     """The eval's random draws from its seed's key (``_draws``) as one program: eagerly,
     each draw and split is a program of its own to compile, 2.5 s of a cold Amoeba eval
-    (docs/scale.md, "The eval's random draws as one program"). It is compiled at XLA's
-    default options, like the eager ops: bitwise the same numbers (tests/test_spec.py); at
-    -O1 (``compile_cache.quick``) METRA's unit skills and the goals' directions in 3-D came
-    out an ulp apart. Shared by every agent whose draws are the same: the key holds all
+    (docs/speed.md). Shared by every agent whose draws are the same: the key holds all
     they depend on (the method and its skills, the attention SAGS samples with, the env's
     position plane and protocol), not the agent's whole config, so the many configs of a
     sweep or a test session compile it once."""
     spec, cfg = agent.env.spec, agent.config
     key = (type(agent.method), cfg.skills, cfg.attention, type(spec), spec.can_plan,
            spec.bounds, spec.position_size, spec.protocol, p)
-    with _LOCK:
-        program = _DRAWS.get(key)
-        if program is None:
-            if len(_DRAWS) >= 16:
-                _DRAWS.pop(next(iter(_DRAWS)))
-            program = _DRAWS[key] = jax.jit(_draws(agent.method, spec, p))
-        return program
+    return eval_draws(key, lambda: _draws(agent.method, spec, p))
 
 
 def _draws(method, spec, p: EvalProtocol):
@@ -193,8 +176,6 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
     (``method.basis_skills``) once from the start for ``goal_steps`` steps at
     ``plan_alpha``; for each goal ``[G, P]`` keep the rollout that ends nearest it and score
     that one as a planned path (``goal_metrics``)."""
-    from sags_brax import batched
-
     p = protocol
     ws = agent.method.basis_skills(agent.skills)
     pos = batched.rollouts(agent, ws, p.goal_steps, p.plan_alpha, key)["pos"]  # [K, T+1, P]
@@ -208,8 +189,6 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
 
 def _untrained(agent, seed: int, protocol: EvalProtocol, initial=None) -> dict:
     """The eval of the agent as initialised for its config's seed (same kernels)."""
-    from sags_brax.agent import Agent, untrained
-
     fresh = untrained(agent.config, agent.env) if initial is None else \
         Agent(agent.config, *initial, agent.env)
     res = evaluate(fresh, seed, protocol, chance=False)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from sags_brax import envs
 from sags_brax.errors import InputError
 
 ATTENTION_RULES = ("direction", "paper", "argmax")
@@ -99,8 +100,6 @@ def skill_rollout(pol: Policy, w, steps: int, key, alpha, start, random=False) -
 def random_action(env, key) -> jax.Array:
     """A uniformly random action: a random row of the action table (discrete envs) or
     uniform in [-1, 1]^action_size."""
-    from sags_brax import envs
-
     if envs.has_action_table(env):
         table = envs.action_table(env)
         return table[jax.random.randint(key, (), 0, table.shape[0])]
@@ -163,3 +162,24 @@ def make_policy(env, nets, policy_params, enc_params) -> Policy:
         return method.represent(enc_params, feat)
 
     return Policy(env, act, latent_fn, method.plan)
+
+
+def field_base(spec) -> jnp.ndarray:
+    """The features a latent field is drawn on, with x, y then set per point: zeros (at
+    rest), with ``cos th = 1`` (heading 0) for the arena bodies' ``obs`` features."""
+    base = jnp.zeros((spec.feature_size,), jnp.float32)
+    if spec.feature_names[2:3] == ("cos th",):
+        base = base.at[2].set(1.0)
+    return base
+
+
+def latent_gradients(latent_fn, xy, base):
+    """``L`` and its gradient with respect to the first two features (x, y) at points
+    ``xy`` ``[P, 2]``, on the features ``base`` with x, y set (``field_base``).
+    ``latent_fn`` maps one feature vector to ``[n]``. Returns
+    ``(latents [P, n], grads [P, n, 2])``."""
+    def f(p):
+        return latent_fn(base.at[:2].set(p))
+
+    xy = jnp.asarray(xy, jnp.float32)
+    return jax.vmap(f)(xy), jax.vmap(jax.jacfwd(f))(xy)

@@ -2,7 +2,7 @@
 
 ``sweep(config, out, seeds=8, grid={"lr": [1e-3, 3e-4]})`` trains every member, the
 product of the grid and ``seeds`` consecutive seeds from ``config.seed``, as one
-``jax.vmap`` over the whole training state (``runner.train_members``). Only the fields of
+``jax.vmap`` over the whole training state (``programs.run_programs``). Only the fields of
 ``config.SWEEPABLE`` may vary: they enter the trainer as values, never as shapes or
 branches, so one program serves every member. ``out`` then holds::
 
@@ -20,14 +20,15 @@ goes on with the others, and the program ends when every member has stopped (or 
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import os
 
-from sags_brax import checkpoint
+from sags_brax import parallel
 from sags_brax.config import SWEEPABLE, Config, ConfigError
 from sags_brax.errors import InputError
-from sags_brax.runner import clear_dir, prepare_run_dir, train_members
+from sags_brax.fileio import atomic_write, write_json
+from sags_brax.rundir import RunDir, clear_dir
+from sags_brax.runner import train_members
 
 SUMMARY_KEYS = ("goal_hit", "goal_end", "goal_steps", "coverage", "log_q")
 
@@ -96,28 +97,25 @@ def sweep(config: Config, out: str | None = None, *, seeds: int = 1, grid: dict 
     """Train the sweep's members together (see the module doc); returns ``(names,
     agents)``. Without ``out`` nothing is written. ``devices`` > 1 splits the members
     over that many devices (their number must be a multiple of it)."""
-    from sags_brax import parallel
-
     mem = members(config, seeds, grid)
     names = [n for n, _ in mem]
     outs = [os.path.join(out, n) if out else None for n in names]
     parallel.check_devices(devices, config, len(mem))  # before anything is written
     write = out is not None and parallel.is_main_process()
+    runs = [None] * len(mem)
     if write:
         clear_dir(out, force, marker="sweep.json", kind="sweep", resumable=False)
         os.makedirs(out, exist_ok=True)
-        checkpoint.atomic_write(os.path.join(out, "sweep.json"), json.dumps(
-            {"seeds": seeds, "grid": grid or {}, "members": names}, indent=2).encode())
-        for (_, cfg), o in zip(mem, outs, strict=True):
-            prepare_run_dir(o, cfg, force=False)
-    agents = train_members([c for _, c in mem], outs, names=names, progress=progress,
+        write_json(os.path.join(out, "sweep.json"),
+                   {"seeds": seeds, "grid": grid or {}, "members": names})
+        runs = [RunDir.create(o, cfg) for (_, cfg), o in zip(mem, outs, strict=True)]
+    agents = train_members([c for _, c in mem], runs, names=names, progress=progress,
                            evaluate_at_end=evaluate_at_end, devices=devices)
     if write:
         rows, groups = summarise(names, [c for _, c in mem], agents, grid or {})
-        checkpoint.atomic_write(os.path.join(out, "summary.json"), json.dumps(
-            {"members": rows, "groups": groups}, indent=2).encode())
-        checkpoint.atomic_write(os.path.join(out, "summary.md"),
-                                summary_markdown(rows, groups, grid or {}).encode())
+        write_json(os.path.join(out, "summary.json"), {"members": rows, "groups": groups})
+        atomic_write(os.path.join(out, "summary.md"),
+                     summary_markdown(rows, groups, grid or {}).encode())
     return names, agents
 
 

@@ -22,11 +22,9 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from sags_brax import envs
-from sags_brax.agents import make_learner
 from sags_brax.buffer import EpisodeBuffer
+from sags_brax.build import init_networks, make_env, make_networks
 from sags_brax.config import Config
-from sags_brax.methods import make_method
 from sags_brax.networks import scaled_update
 from sags_brax.parallel import split
 
@@ -44,8 +42,7 @@ class TrainState:
 
 class Draws(NamedTuple):
     """An iteration's random draws before its collection (``Phases.draw``): a function of
-    the state's key alone, so a program of their own can make them (``sags_brax.overlap``:
-    at -O1 for pure-jnp envs, beside the collection's at XLA's default)."""
+    the state's key alone (benchmarks/bench_profile.py times them apart)."""
     key: jax.Array    # the state's next key
     k_q: jax.Array
     k_enc: jax.Array
@@ -79,41 +76,13 @@ class Phases(NamedTuple):
     enc_params, k_q, hp) -> (agent, metrics)`` and ``enc(enc_params, enc_opt, feat, a, c,
     k_enc, hp) -> (params, opt, metrics)``, which do not depend on each other;
     ``collect_metrics(col)``; ``finish(col, agent, enc_params, enc_opt)`` the next
-    state (``sags_brax.overlap`` runs q and enc side by side on two devices)."""
+    state (benchmarks/bench_profile.py times each apart)."""
     draw: Any
     collect: Any
     q: Any
     enc: Any
     collect_metrics: Any
     finish: Any
-
-
-class Networks(NamedTuple):
-    learner: Any
-    method: Any  # sags_brax.methods: the skill prior, the encoder and its objective
-
-
-def make_env(config: Config):
-    """The env of ``config`` with its options (features, starts, backend, termination)."""
-    kw = dict(random_start=config.random_start)
-    if config.encoder_features is not None:
-        kw["features"] = config.encoder_features
-    if config.env in envs.SUITE_NAMES:
-        kw.update(backend=config.backend, terminate=config.terminate)
-    return envs.make(config.env, **kw)
-
-
-def make_networks(config: Config, env) -> Networks:
-    return Networks(learner=make_learner(config, env),
-                    method=make_method(config))
-
-
-def init_networks(nets: Networks, spec, key: jax.Array, hp=None):
-    """``(learner state, encoder params, rest of the key)``: the networks as initialised
-    from ``key`` (``TrainState`` init; the eval's untrained row)."""
-    kq, ke, key = jax.random.split(key, 3)
-    enc_params = nets.method.init(ke, spec.feature_size)
-    return nets.learner.init(kq, hp), enc_params, key
 
 
 def drop_bad(bad: jax.Array, *episodes):

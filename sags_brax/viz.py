@@ -47,10 +47,11 @@ import jax
 import numpy as np
 
 from sags_brax import batched
+from sags_brax.composition import interpolation_weights, mean_directions
 from sags_brax.errors import InputError
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # matplotlib: heavy, loaded to draw
 
 FORMATS = ("png", "pdf")
 DPI = 100
@@ -94,7 +95,7 @@ def save(fig: Figure, path: str, formats=FORMATS, dpi: int = DPI) -> list[str]:
 def _figure(w: float, h: float):
     """A matplotlib ``Figure`` (imported here, not with the module: the CLI reads
     ``FIGURE_KINDS`` when it builds its parser, and matplotlib costs 0.3 to 0.45 s)."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # matplotlib: heavy, loaded to draw
 
     return Figure(figsize=(w, h), layout="constrained")
 
@@ -117,7 +118,7 @@ def _frame(ax, spec, title: str | None = None, points=()) -> None:
         ax.set_xlabel("step")
         ax.set_ylabel(names[0])
     elif spec.bounds is not None:
-        from matplotlib.patches import Rectangle
+        from matplotlib.patches import Rectangle  # matplotlib: heavy, loaded to draw
 
         lo, hi = ([float(v) for v in b] for b in spec.bounds)
         ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False,
@@ -196,7 +197,7 @@ def _target(ax, point, radius: float, color, lw: float = 1.5):
         ax.axhspan(point[0] - radius, point[0] + radius, color=color, alpha=0.15, lw=0)
         ax.axhline(point[0], color=color, lw=lw, ls="--")
     else:
-        from matplotlib.patches import Circle
+        from matplotlib.patches import Circle  # matplotlib: heavy, loaded to draw
 
         ax.add_patch(Circle((point[0], point[1]), radius, fill=False, ec=color, lw=lw))
 
@@ -206,7 +207,7 @@ def _point_label(point) -> str:
 
 
 def _colors(cmap_name: str, k: int, lo: float = 0.0, hi: float = 1.0):
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # matplotlib: heavy, loaded to draw
 
     cmap = colormaps[cmap_name]
     if k == 1:
@@ -258,8 +259,6 @@ def latent_field(agent, path: str, grid: int = 41, arrows: int = 13, formats=FOR
     the coherence of the gradient field (1 = one direction everywhere). The plane spans
     ``batched.extent(spec)`` (the arena). Needs the position as the first two features
     (else ``InputError``)."""
-    from sags_brax.composition import mean_directions
-
     spec = agent.env.spec
     xy, lat, grads = batched.latent_field(agent, grid)
     lim = batched.extent(spec)
@@ -363,8 +362,6 @@ def interpolation_paths(agent, path: str, i: int = 0, j: int = 1, ci: float = 1.
     """Figs. 3 and 5: attention interpolated from skill i to skill j,
     ``w(t) = (1 - t) C_i e_i + t C_j e_j`` for ``points`` values of t, acting greedily
     (``alpha = 0``) as the paper did."""
-    from sags_brax.composition import interpolation_weights
-
     _, w = interpolation_weights(agent.skills, i, j, ci, cj, points)
     pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
                            jax.random.PRNGKey(seed))["pos"]
@@ -469,7 +466,7 @@ def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
     fig = _figure(*SIZES["waypoints"])
     ax = fig.subplots()
     seg = np.stack([xy[:-1], xy[1:]], axis=1)
-    from matplotlib.collections import LineCollection
+    from matplotlib.collections import LineCollection  # matplotlib: heavy, loaded to draw
 
     lc = LineCollection(seg, cmap="viridis", lw=1.6)
     lc.set_array(np.arange(len(seg)))

@@ -57,8 +57,8 @@ def main() -> None:
 
     import sags_brax
     from sags_brax.agent import Agent
-    from sags_brax.checkpoint import list_checkpoints, restore_params
     from sags_brax.config import parse_override
+    from sags_brax.rundir import RunDir
 
     over = dict(parse_override(t) for t in args.set)
     cfg = sags_brax.Config.for_env("amoeba", skills=args.skills, seed=args.seed,
@@ -74,20 +74,19 @@ def main() -> None:
     rows: dict[int, list[dict]] = {}
     stops = []
     for name in names:
-        run = os.path.join(args.out, name)
-        mcfg = sags_brax.load(run).config
+        run = RunDir(os.path.join(args.out, name))
+        mcfg = run.config()
         stop = None
-        for ck in list_checkpoints(run):  # in iteration order (zero-padded names)
-            it = int(ck.rsplit("_", 1)[1].split(".")[0])
-            pp, ep = restore_params(ck, mcfg)
-            ag = Agent(mcfg, pp, ep)
+        for it, ck in run.checkpoints():  # in iteration order
+            ag = Agent(mcfg, *run.load_params(mcfg, agents[0].env, ck))
             evs = [sags_brax.evaluate(ag, seed=args.eval_seed + j, chance=False)
                    for j in range(args.eval_seeds)]
             val = validate(ag)
             for ev in evs:
                 ev["validation"] = val
             rows.setdefault(it, []).extend(evs)
-            if stop is None and ((checks_at("amoeba", it, args.every) and val["passed"])
+            if stop is None and ((checks_at(mcfg.replace(stop_every=args.every), it)
+                                  and val["passed"])
                                  or it == args.iterations):
                 stop = (it, evs)
         stops.append((name, *stop))

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 
 
@@ -32,17 +31,16 @@ def main(argv=None) -> int:
 
     import sags_brax
     from sags_brax.agent import Agent
-    from sags_brax.checkpoint import list_checkpoints, restore_params
     from sags_brax.evaluation import evaluate
+    from sags_brax.rundir import RunDir
 
     agent = sags_brax.load(args.run)  # the config, env and networks
     cfg = agent.config
     proto = agent.spec.protocol.replace(goals=0, tours=0)
     steps_per_iter = cfg.num_envs * cfg.episode_length
     rows, random_cov = [], None
-    for path in list_checkpoints(args.run):
-        it = int(re.search(r"ckpt_(\d{8})", path).group(1))
-        pp, ep = restore_params(path, cfg)
+    for it, path in RunDir(args.run).checkpoints():
+        pp, ep = RunDir(args.run).load_params(cfg, agent.env, path)
         ev = evaluate(Agent(cfg, pp, ep, agent.env), args.seed, proto, chance=random_cov is None)
         if random_cov is None:
             random_cov = ev["random_policy"]["coverage"]

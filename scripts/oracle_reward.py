@@ -17,11 +17,10 @@ on a suite env (Brax's: ``ant``, ``halfcheetah``, ...), with everything else of
 
 The logged ``reward`` is then the mean velocity in m/s along the asked direction, at the
 training temperature. The rewards replace the method's (``sags_brax.methods``) in the
-trainer; the method's representation is the identity and its loss 0. Since the trainer's
-programs change without their source changing, our executable cache is off for this
-process (``SAGS_BRAX_EXECUTABLES=0``; JAX's cache, keyed by the program, stays on). Such a
-run loads only under the same patch: ``coverage-curve`` runs ``scripts/coverage_curve.py``
-with it (``sags-brax eval`` would build SAGS's encoder).
+trainer; the method's representation is the identity and its loss 0 (JAX's cache, keyed
+by the program, sees the change). Such a run loads only under the same patch:
+``coverage-curve`` runs ``scripts/coverage_curve.py`` with it (``sags-brax eval`` would
+build SAGS's encoder).
 """
 
 from __future__ import annotations
@@ -38,7 +37,6 @@ def main(argv: list[str]) -> int:
               file=sys.stderr)
         return 2
     kind, rest = argv[0], argv[1:]
-    os.environ["SAGS_BRAX_EXECUTABLES"] = "0"
 
     import jax.numpy as jnp
 

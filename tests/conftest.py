@@ -24,7 +24,7 @@ def pytest_configure(config):
     compiles each once. ``SAGS_BRAX_COMPILE_CACHE=0`` turns it off."""
     import tempfile
 
-    from sags_brax import compile_cache
+    from sags_brax.programs import enable_cache
 
     path = os.environ.get("SAGS_BRAX_TEST_CACHE")
     if not path:
@@ -34,10 +34,7 @@ def pytest_configure(config):
     # them then share this one cache, so a program is compiled once per session
     os.environ["SAGS_BRAX_TEST_CACHE"] = path
     os.environ.setdefault("SAGS_BRAX_CACHE", path)  # the CLI's main() uses the same one
-    # but not our executables: tests that count traces must not depend on what an earlier
-    # test left on disk (tests/test_compile_cache.py turns them on where they are tested)
-    os.environ.setdefault("SAGS_BRAX_EXECUTABLES", "0")
-    compile_cache.enable(path)
+    enable_cache(path)
 
 
 def pytest_unconfigure(config):
@@ -49,10 +46,7 @@ def pytest_unconfigure(config):
         shutil.rmtree(path, ignore_errors=True)
 
 
-def assert_noise_drawn_ahead_acts_as_the_key(learner, params, obs, w, temperatures):
-    """``learner.act`` on ``learner.noise(key, batch)`` gives, at each temperature, the
-    actions, stored actions and entropies of ``act`` on ``key`` (the trainer's collection
-    draws each step's noise ahead); returns the last temperature's with that noise."""
+def _assert_noise_drawn_ahead_acts_as_the_key(learner, params, obs, w, temperatures):
     import jax
     import numpy as np
 
@@ -66,8 +60,16 @@ def assert_noise_drawn_ahead_acts_as_the_key(learner, params, obs, w, temperatur
     return noise, ahead
 
 
-def tiny_config(**changes):
-    """A config that trains in a second or two: for tests of plumbing, not of quality."""
+@pytest.fixture(scope="session")
+def assert_noise_drawn_ahead_acts_as_the_key():
+    """``check(learner, params, obs, w, temperatures)``: ``learner.act`` on
+    ``learner.noise(key, batch)`` gives, at each temperature, the actions, stored actions
+    and entropies of ``act`` on ``key`` (the trainer's collection draws each step's noise
+    ahead); returns the last temperature's with that noise."""
+    return _assert_noise_drawn_ahead_acts_as_the_key
+
+
+def _tiny_config(**changes):
     from sags_brax.config import Config
 
     base = dict(skills=2, iterations=2, num_envs=8, episode_length=50, buffer_size=800,
@@ -77,7 +79,55 @@ def tiny_config(**changes):
 
 
 @pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory):
+def tiny_config():
+    """``tiny_config(**changes)``: a config that trains in a second or two, for tests of
+    plumbing, not of quality (a fixture: test modules do not import this one)."""
+    return _tiny_config
+
+
+@pytest.fixture
+def eval_records(monkeypatch):
+    """The rollouts and plans ``sags_brax.batched`` runs in this test (an eval's, say), in
+    order: dicts of ``kind`` (``rollouts`` or ``plans``), ``agent``, ``steps``, ``alpha``,
+    ``random``, ``w`` (rollouts) or ``goals`` (plans: the waypoints ``[B, k, P]``),
+    ``pos`` (the positions ``[B, steps + 1, P]``) and, for plans, ``reached``: for tests
+    that recompute a metric from the records by themselves."""
+    import inspect
+
+    import numpy as np
+
+    from sags_brax import batched
+
+    calls: list[dict] = []
+
+    def spy(kind, real):
+        sig = inspect.signature(real)
+
+        def run(*args, **kwargs):
+            out = real(*args, **kwargs)
+            a = sig.bind(*args, **kwargs)
+            a.apply_defaults()
+            a = a.arguments
+            recs = out if kind == "rollouts" else out[0]
+            rec = {"kind": kind, "agent": a["agent"], "alpha": float(a["alpha"]),
+                   "random": bool(a["random"]), "pos": np.asarray(recs["pos"])}
+            if kind == "rollouts":
+                rec.update(w=np.asarray(a["w"]), steps=int(a["steps"]))
+            else:
+                rec.update(goals=np.asarray(a["waypoints"]), steps=int(a["max_steps"]),
+                           reached=np.asarray(out[1]))
+            calls.append(rec)
+            return out
+
+        return run
+
+    monkeypatch.setattr(batched, "rollouts", spy("rollouts", batched.rollouts))
+    monkeypatch.setattr(batched, "plans", spy("plans", batched.plans))
+    return calls
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory, tiny_config):
     """A finished 2-iteration run directory (no final eval)."""
     import sags_brax
 

@@ -199,7 +199,16 @@ EVAL_KEYS = ("log_q", "coverage", "goal_hit", "goal_end", "goal_dist", "goal_ste
              "waypoint_done")
 
 
-def test_eval_writes_its_metrics(capsys, tmp_path):
+def amoeba_coverage(pos):
+    """By hand: the fraction of Amoeba's 20 x 20 cells of [-1, 1]^2 (side 0.1) that the
+    positions ``[..., 2]`` visit (float32, as the positions; the walls clip into the edge
+    cells)."""
+    xy = np.asarray(pos, np.float32).reshape(-1, 2)
+    ij = np.clip(np.floor((xy + np.float32(1)) / np.float32(2) * np.float32(20)), 0, 19)
+    return len({(int(i), int(j)) for i, j in ij}) / 400
+
+
+def test_eval_writes_its_metrics(capsys, tmp_path, eval_records):
     run = str(tmp_path / "r")
     code, _, err = run_cli(capsys, "train", "--out", run, "--skills", "2", "--iterations", "1",
                            "--no-eval", "--quiet", "--set", "num_envs=8",
@@ -213,11 +222,31 @@ def test_eval_writes_its_metrics(capsys, tmp_path):
     for k in EVAL_KEYS:
         assert isinstance(ev[k], float) and math.isfinite(ev[k]), (k, ev[k])
     assert ev["seed"] == 3
-    assert 0 < ev["coverage"] <= 1      # every rollout starts in a cell: never 0
+    # coverage and the goal metrics recomputed from the eval's own rollouts and plans: the
+    # agent's (the first), the random actions' and the untrained agent's
+    p, records = ev["protocol"], list(eval_records)
+    cov = [r for r in records if r["kind"] == "rollouts" and r["steps"] == p["coverage_steps"]
+           and len(r["w"]) == p["coverage_skills"] and r["alpha"] == p["coverage_alpha"]]
+    agent = cov[0]["agent"]
+    rows = {"agent": [r for r in cov if r["agent"] is agent and not r["random"]],
+            "random_policy": [r for r in cov if r["agent"] is agent and r["random"]],
+            "untrained": [r for r in cov if r["agent"] is not agent]}
+    assert [len(v) for v in rows.values()] == [1, 1, 1], [len(v) for v in rows.values()]
+    for name, (r,) in rows.items():
+        row = ev if name == "agent" else ev[name]
+        assert row["coverage"] == pytest.approx(amoeba_coverage(r["pos"]), abs=1e-12), name
+        assert row["coverage_cells"] == round(400 * amoeba_coverage(r["pos"])), name
+    (plan,) = [r for r in records if r["kind"] == "plans" and r["agent"] is agent
+               and not r["random"] and r["steps"] == p["goal_steps"]]
+    goals = plan["goals"][:, 0]
+    assert goals.shape == (p["goals"], 2)
+    final = np.sqrt(((plan["pos"][:, -1].astype(np.float64) - goals) ** 2).sum(-1))
+    assert ev["goal_dist"] == pytest.approx(final.mean(), rel=1e-6)
+    assert ev["goal_end"] == pytest.approx(np.mean(final < p["radius"]))
+    assert ev["goal_hit"] == pytest.approx(np.mean(plan["reached"][:, 0] >= 0))
     for k in ("goal_hit", "goal_end", "waypoint_done"):
         assert 0 <= ev[k] <= 1, (k, ev[k])
     assert ev["goal_end"] <= ev["goal_hit"]   # ending on a goal is hitting it
-    assert ev["goal_dist"] >= 0
     steps = ev["protocol"]["goal_steps"]
     assert 0 <= ev["goal_steps"] <= steps
     if ev["goal_hit"] == 0:            # every miss counts the whole budget
@@ -239,16 +268,16 @@ def test_eval_writes_its_metrics(capsys, tmp_path):
 def test_compile_cache_switch(monkeypatch, tmp_path):
     import jax
 
-    from sags_brax import compile_cache
+    from sags_brax import programs
 
     monkeypatch.setenv("SAGS_BRAX_CACHE", str(tmp_path / "c"))
-    assert compile_cache.cache_dir() == str(tmp_path / "c")
+    assert programs.cache_dir() == str(tmp_path / "c")
     monkeypatch.setenv("SAGS_BRAX_COMPILE_CACHE", "0")
-    assert compile_cache.enable() is None  # off: JAX's setting untouched
+    assert programs.enable_cache() is None  # off: JAX's setting untouched
     monkeypatch.setenv("SAGS_BRAX_COMPILE_CACHE", "1")
     before = jax.config.jax_compilation_cache_dir
     try:
-        assert compile_cache.enable() == str(tmp_path / "c")
+        assert programs.enable_cache() == str(tmp_path / "c")
         assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c")
         assert (tmp_path / "c").is_dir()
     finally:

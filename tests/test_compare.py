@@ -1,14 +1,17 @@
 """``sags-brax compare``: three methods trained and evaluated alike, end to end on a tiny
-budget; bad input writes nothing; a short run of each method beats its untrained agent."""
+budget, each env's rows with how they were made; bad input writes nothing; a short run of
+each method beats its untrained agent."""
 
 import json
 import os
+import re
 
 import numpy as np
 import pytest
 
 import sags_brax
 import sags_brax.errors
+from sags_brax.agent import untrained
 from sags_brax.cli import main
 
 TINY = ["--iterations", "2", "--skills", "2", "--set", "num_envs=8", "--set",
@@ -30,11 +33,31 @@ def test_compare_end_to_end(tmp_path, capsys):
     for m in ("sags", "diayn", "metra"):
         res = r["methods"][m]
         assert res["config"]["method"] == m and res["config"]["iterations"] == 2
-        assert res["chance"]["untrained"]["coverage"] >= 0
         run = res["runs"][0]
         agent = sags_brax.load(os.path.join(out, "amoeba", m, run["member"]))
         assert agent.method.name == m
+        # the chance row is the eval of this method's agent as initialised (the first
+        # seed's), at the eval seed: measured again here, from a fresh untrained agent
+        chance = res["chance"]["untrained"]
+        again = sags_brax.evaluate(untrained(agent.config, agent.env), seed=r["eval_seed"],
+                                   chance=False, tours=False)
+        for k in ("coverage", "coverage_cells", "goal_hit", "goal_dist", "log_q"):
+            assert chance[k] == again[k], (m, k, chance[k], again[k])
+        # Amoeba's 20 x 20 cells, by hand
+        assert chance["coverage"] == chance["coverage_cells"] / 400
         assert run["goal_rule"] == ("best_of_k" if m == "diayn" else "planner")
+        # how the rows were made: this command (rebuilt from its arguments, as main was
+        # called with a list), the commit, cores and each run's eval seed
+        prov = res["provenance"]
+        assert prov["command"].startswith("sags-brax compare --env amoeba --methods "
+                                          "sags,diayn,metra --seeds 1 ")
+        assert re.fullmatch(r"[0-9a-f]{40}(-dirty)?|unknown", prov["commit"])
+        assert prov["cores"] == os.cpu_count() and prov["eval_seeds"][m] == [r["eval_seed"]]
+        assert run["eval_seed"] == 0
+    # per env: one command made all three methods
+    (env_prov,) = r["provenance"]
+    assert env_prov["methods"] == ["sags", "diayn", "metra"]
+    assert env_prov["command"] == prov["command"] and env_prov["date"] == prov["date"]
     # DIAYN has no planner: reach refuses, best_skill keeps the skill ending nearest
     diayn = sags_brax.load(r["methods"]["diayn"]["runs"][0]["run_dir"])
     with pytest.raises(sags_brax.errors.InputError, match="method diayn has no zero-shot"):
@@ -46,6 +69,10 @@ def test_compare_end_to_end(tmp_path, capsys):
     assert r["methods"]["diayn"]["runs"][0]["waypoint_done"] is None
     assert r["methods"]["metra"]["runs"][0]["log_q"] is None
     md = open(report).read()
+    assert md.startswith(f"# SAGS, DIAYN and METRA in one harness\n\n- **amoeba**: Made by "
+                         f"`{prov['command']}` at commit `{prov['commit']}` on {prov['date']}, "
+                         f"{os.cpu_count()} cores")
+    assert "; eval seed 0 (SAGS, DIAYN, METRA).\n" in md
     for row in ("| SAGS |", "| DIAYN |", "| METRA |", "*random actions*", "*DIAYN untrained*",
                 "best of K", "![random-skill paths, amoeba](figures/compare_amoeba.png)",
                 "Note (SAGS, DIAYN, METRA): a tiny budget"):
@@ -91,19 +118,33 @@ def test_short_run_beats_untrained_on_coverage(method):
 def test_report_merges_methods_of_one_budget(tmp_path):
     from sags_brax.compare import write_report
 
-    def result(method, env_steps):
+    def result(method, env_steps, command=None):
         summary = {"runs": 1, "diverged": 0, "coverage": 0.5, "coverage_std": 0.0}
+        prov = None if command is None else {
+            "command": command, "commit": "b" * 40, "date": "2026-12-20T10:00:00+00:00",
+            "cores": 16, "devices": ["cuda:0"],
+            "eval_seeds": {method: [0]}}
         return {"env": "amoeba", "seeds": 1, "eval_seed": 0, "env_steps": env_steps,
                 "bounded": True, "methods": {method: {
                     "runs": [{"member": "seed0", "coverage": 0.5}], "summary": summary,
-                    "train_wall_s": 1.0, "chance": None, "note": None}}}
+                    "train_wall_s": 1.0, "chance": None, "note": None, "provenance": prov}}}
 
     report = str(tmp_path / "C.md")
-    write_report(result("sags", 10), report)
-    write_report(result("metra", 10), report)  # the same budget: joins
+    write_report(result("sags", 10, "sags-brax compare --methods sags"), report)
+    # the same budget: joins, each method with the command that made it
+    write_report(result("metra", 10, "sags-brax compare --methods metra --seed 0"), report)
     store = tmp_path / "compare.json"
-    assert set(json.load(open(store))["amoeba"]["methods"]) == {"sags", "metra"}
+    amoeba = json.load(open(store))["amoeba"]
+    assert set(amoeba["methods"]) == {"sags", "metra"}
+    assert [(p["command"], p["methods"], p["eval_seeds"]) for p in amoeba["provenance"]] == [
+        ("sags-brax compare --methods sags", ["sags"], {"sags": [0]}),
+        ("sags-brax compare --methods metra --seed 0", ["metra"], {"metra": [0]})]
+    md = open(report).read()
+    assert "- **amoeba** (SAGS): Made by `sags-brax compare --methods sags` at commit" in md
+    assert "- **amoeba** (METRA): Made by `sags-brax compare --methods metra --seed 0`" in md
     write_report(result("diayn", 20), report)  # another budget: replaces
-    assert set(json.load(open(store))["amoeba"]["methods"]) == {"diayn"}
+    amoeba = json.load(open(store))["amoeba"]
+    assert set(amoeba["methods"]) == {"diayn"} and amoeba["provenance"] == []
     md = open(report).read()
     assert "| DIAYN | 0.50 |" in md and "| SAGS |" not in md and "1 seed per method" in md
+    assert "- **amoeba**: Made by: not recorded" in md  # a record from before provenance

@@ -3,12 +3,13 @@ a hand-built agent whose answers are known."""
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sags_brax import batched
 from sags_brax import composition as cp
+from sags_brax import planning
 from sags_brax.agent import Agent
 from sags_brax.envs.amoeba import TURN_STEP
 from sags_brax.planning import Policy
@@ -18,7 +19,7 @@ GRID = np.stack(np.meshgrid(np.linspace(-1, 1, 7), np.linspace(-1, 1, 7)), -1).r
 
 def grads_of(fn):
     """Latents and (x, y) gradients of a hand-built encoder on obs [x, y, 1, 0]."""
-    lat, g = batched.latent_gradients(fn, GRID, jnp.asarray([0.0, 0.0, 1.0, 0.0]))
+    lat, g = planning.latent_gradients(fn, GRID, jnp.asarray([0.0, 0.0, 1.0, 0.0]))
     return np.asarray(lat), np.asarray(g)
 
 
@@ -259,9 +260,7 @@ def test_gradient_angles_of_a_curved_field():
     assert geo["mean_direction_angle_deg"] == pytest.approx(90.0, abs=1e-3)
 
 
-def test_untrained_agent_wrappers_run():
-    from conftest import tiny_config
-
+def test_untrained_agent_wrappers_run(tiny_config, eval_records):
     from sags_brax.agent import untrained
 
     agent = untrained(tiny_config(skills=3))
@@ -271,9 +270,27 @@ def test_untrained_agent_wrappers_run():
     # every pair of skills with every sign choice, once each
     assert sorted((c["i"], c["j"], c["ci"], c["cj"]) for c in res["cases"]) == sorted(
         (i, j, ci, cj) for (i, j) in [(0, 1), (0, 2), (1, 2)] for (ci, cj) in cp.SIGNS)
+    del eval_records[:]
     al = cp.agent_alignment(agent, steps=10, grid=5)
-    assert len(al["per_skill_deg"]) == 6
-    assert al["mean_deg"] == pytest.approx(np.mean(al["per_skill_deg"]), abs=0.01)
+    # recomputed: the mean unit gradient of each L_i over the 5 x 5 lattice of [-1, 1]^2
+    # (the encoder differentiated here), and the angle of each one-hot skill's
+    # displacement in the alignment's own rollouts (w = +e_i, then -e_i) from +-that
+    xs = np.linspace(-1.0, 1.0, 5)
+    xy = np.stack(np.meshgrid(xs, xs), axis=-1).reshape(-1, 2)
+    grads = np.asarray(jax.vmap(jax.jacfwd(agent.encode))(xy.astype(np.float32)),
+                       np.float64)  # [points, skill, xy]
+    d = (grads / np.linalg.norm(grads, axis=-1, keepdims=True)).mean(axis=0)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    (rec,) = eval_records
+    assert rec["w"].tolist() == np.concatenate([np.eye(3), -np.eye(3)]).tolist()
+    disp = rec["pos"][:, -1] - rec["pos"][:, 0]
+    moved = np.linalg.norm(disp, axis=-1)
+    cos = (disp * np.concatenate([d, -d])).sum(-1) / np.maximum(moved, 1e-12)
+    # a skill that does not move scores chance, 90 degrees
+    want = np.where(moved > 1e-9, np.degrees(np.arccos(np.clip(cos, -1, 1))), 90.0)
+    assert (moved > 1e-9).sum() >= 2, moved  # and some do move
+    np.testing.assert_allclose(al["per_skill_deg"], want, atol=0.006)  # rounded to 0.01
+    assert al["mean_deg"] == pytest.approx(want.mean(), abs=1e-6)
 
 
 class SkewAgent(SteeringAgent):

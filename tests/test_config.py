@@ -67,9 +67,9 @@ def test_lambda_l_unset_scales_with_skills():
 
 def test_unset_iterations_follow_the_measured_schedule():
     from sags_brax.commands.reproduce import REPRODUCE_ITERATIONS
-    from sags_brax.config import Config, default_iterations
+    from sags_brax.config import Config, resolved_schedule
 
-    assert Config().iterations == default_iterations("amoeba", 8) == 50
+    assert Config().iterations == resolved_schedule("amoeba", 8, "sags")["iterations"] == 50
     assert Config(skills=2).iterations == Config.for_env("amoeba", skills=2).iterations == 250
     assert Config.for_env("planar").iterations == 250
     assert Config(iterations=7).iterations == 7

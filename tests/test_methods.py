@@ -8,15 +8,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 from sags_brax.config import Config, ConfigError
 from sags_brax.methods import make_method
 from sags_brax.methods.metra import LAMBDA_INIT, SLACK, constraint_penalty
 
 
-def method(name, **kw):
-    return make_method(tiny_config(method=name, **kw))
+@pytest.fixture(scope="session")
+def method(tiny_config):
+    """``method(name, **kw)``: the method ``name`` of a tiny config."""
+    return lambda name, **kw: make_method(tiny_config(method=name, **kw))
 
 
 def identity(m):
@@ -28,7 +29,7 @@ def identity(m):
 
 # --- DIAYN ---
 
-def test_diayn_reward_is_log_q_minus_log_p():
+def test_diayn_reward_is_log_q_minus_log_p(method):
     m = method("diayn", skills=2)
     logits = jnp.array([[0.0, math.log(3.0)]])  # q = (1/4, 3/4)
     a1, a0 = jnp.array([[0.0, 1.0]]), jnp.array([[1.0, 0.0]])
@@ -40,14 +41,14 @@ def test_diayn_reward_is_log_q_minus_log_p():
     np.testing.assert_allclose(r0, [math.log(0.5)], rtol=1e-6)
 
 
-def test_diayn_log_p_term_zeroes_a_uniform_discriminator():
+def test_diayn_log_p_term_zeroes_a_uniform_discriminator(method):
     m = method("diayn", skills=4)
     a = jax.nn.one_hot(jnp.arange(4), 4)
     r = m.reward(jnp.zeros((4, 4)), jnp.zeros((4, 4)), a, jnp.ones((4, 4)), 1.0)
     np.testing.assert_allclose(r, np.zeros(4), atol=1e-6)  # log(1/4) + log 4
 
 
-def test_diayn_loss_is_cross_entropy_on_the_next_state():
+def test_diayn_loss_is_cross_entropy_on_the_next_state(method):
     m = identity(method("diayn", skills=2))
     f = jnp.full((2, 2), 5.0)  # s: ignored
     f1 = jnp.array([[0.0, math.log(3.0)], [0.0, 1.0]])  # q(1 | s') = 3/4; q(0 | s') = 1/(1+e)
@@ -58,7 +59,7 @@ def test_diayn_loss_is_cross_entropy_on_the_next_state():
     assert float(aux["disc_accuracy"]) == pytest.approx(0.5)  # the second is taken for 1
 
 
-def test_diayn_prior_is_uniform_one_hot():
+def test_diayn_prior_is_uniform_one_hot(method):
     m = method("diayn", skills=4)
     a, c = m.sample(jax.random.PRNGKey(0), 4000)
     assert np.all(np.asarray(c) == 1.0)
@@ -70,7 +71,7 @@ def test_diayn_prior_is_uniform_one_hot():
 
 # --- METRA ---
 
-def test_metra_reward_is_dphi_dot_z():
+def test_metra_reward_is_dphi_dot_z(method):
     m = method("metra", skills=2)
     a, c = jnp.array([[0.6, 0.8]]), jnp.array([[1.0, -1.0]])  # z = (0.6, -0.8)
     r = m.reward(jnp.array([[1.0, 1.0]]), jnp.array([[2.0, 3.0]]), a, c, 2.0)
@@ -89,7 +90,7 @@ def metra_batch():
     return f, f1, a, c
 
 
-def test_metra_loss_and_dual_gradient():
+def test_metra_loss_and_dual_gradient(method):
     m = identity(method("metra", skills=2))
     params = m.init(jax.random.PRNGKey(0), 2)
     assert float(jnp.exp(params["log_lambda"])) == pytest.approx(LAMBDA_INIT)
@@ -105,7 +106,7 @@ def test_metra_loss_and_dual_gradient():
     assert float(g["log_lambda"]) == pytest.approx(-1.5, rel=1e-6)
 
 
-def test_metra_dual_step_raises_lambda_without_weight_decay():
+def test_metra_dual_step_raises_lambda_without_weight_decay(method):
     m = identity(method("metra", skills=2, weight_decay=0.5))
     params = m.init(jax.random.PRNGKey(0), 2)
     tx = m.optimizer(0.1, 0.5)
@@ -121,7 +122,7 @@ def test_metra_dual_step_raises_lambda_without_weight_decay():
                                rtol=1e-5)
 
 
-def test_metra_prior_and_planner():
+def test_metra_prior_and_planner(method):
     m = method("metra", skills=3)
     a, c = m.sample(jax.random.PRNGKey(1), 500)
     z = np.asarray(a * c)
@@ -133,7 +134,7 @@ def test_metra_prior_and_planner():
 
 # --- SAGS through the interface ---
 
-def test_sags_method_is_the_paper_reward_and_planner():
+def test_sags_method_is_the_paper_reward_and_planner(method):
     from sags_brax.planning import plan_skill
     from sags_brax.skills import log_q
 
@@ -166,7 +167,7 @@ def test_method_defaults_resolve_and_follow_replace():
 
 # --- best of K ---
 
-def test_best_of_k_keeps_the_skill_ending_nearest(monkeypatch):
+def test_best_of_k_keeps_the_skill_ending_nearest(monkeypatch, method):
     from sags_brax import batched, evaluation
     from sags_brax.envs.spec import EvalProtocol
 
@@ -176,9 +177,11 @@ def test_best_of_k_keeps_the_skill_ending_nearest(monkeypatch):
     monkeypatch.setattr(batched, "rollouts", lambda agent, ws, steps, alpha, key: {
         "pos": paths[: len(ws)]})
 
+    diayn = method("diayn", skills=2)
+
     class Agent:
         skills = 2
-        method = method("diayn", skills=2)
+        method = diayn
 
     goals = np.array([[0.9, 0.1], [0.0, 0.5], [-1.0, -1.0]])
     p = EvalProtocol(radius=0.2, goal_steps=4)

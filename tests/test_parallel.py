@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 import sags_brax
 from sags_brax.cli import main
@@ -23,8 +22,8 @@ TWO_DEVICES = """
 import json, sys
 import jax, numpy as np
 import sags_brax
-from sags_brax import compile_cache
-compile_cache.enable()  # the test session's cache, $SAGS_BRAX_CACHE
+from sags_brax.programs import enable_cache
+enable_cache()  # the test session's cache, $SAGS_BRAX_CACHE
 from sags_brax.parallel import make_mesh, state_shardings
 from sags_brax.runner import train, train_members
 from sags_brax.train import make_train
@@ -95,7 +94,7 @@ def test_two_processes_on_loopback(tmp_path):
                                rtol=2e-3, atol=2e-3)
 
 
-def test_more_devices_than_exist():
+def test_more_devices_than_exist(tiny_config):
     with pytest.raises(ParallelError, match=r"--devices 2: only 1 cpu device\(s\) exist; "
                        r"allowed: 1 to 1 \(on CPU, start with XLA_FLAGS="):
         make_mesh(2)

@@ -248,14 +248,13 @@ def test_render_agent_rejects_bad_skill_before_work(agent, tmp_path):
 def test_cli_render_end_to_end(gl, agent, tmp_path, capsys):
     import jax
 
-    from sags_brax import checkpoint, cli
-    from sags_brax.runner import prepare_run_dir
+    from sags_brax import cli
+    from sags_brax.rundir import RunDir
     from sags_brax.train import make_train
 
     run = str(tmp_path / "run")
-    prepare_run_dir(run, agent.config, force=False)
     init, _ = make_train(agent.config)
-    checkpoint.save(run, 0, init(jax.random.PRNGKey(0)), keep=1)
+    RunDir.create(run, agent.config).save_checkpoint(0, init(jax.random.PRNGKey(0)), keep=1)
     out = tmp_path / "cli.mp4"
     rc = cli.main(["render", "--run", run, "--out", str(out), "--skill", "-1,0",
                    "--waypoints", "0.1,0.1 -0.2,0.3", "--steps", "8", "--width", "64",

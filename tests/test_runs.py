@@ -2,7 +2,7 @@
 
 import json
 import os
-import random
+import re
 import signal
 import subprocess
 import sys
@@ -11,27 +11,24 @@ import time
 import jax
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 import sags_brax
-from sags_brax import checkpoint
 from sags_brax.cli import main
-from sags_brax.runner import DivergenceError
+from sags_brax.hooks import DivergenceError
+from sags_brax.rundir import RunDir
+from sags_brax.train import make_train
 
 PY = sys.executable
 
 
 def final_state(run_dir):
-    cfg = sags_brax.runner.read_run_config(run_dir)
-    from sags_brax.train import make_train
-
-    init, _ = make_train(cfg)
+    run = RunDir(run_dir)
+    init, _ = make_train(run.config())
     template = jax.jit(init)(jax.random.PRNGKey(0))
-    return checkpoint.restore(checkpoint.latest_checkpoint(run_dir), template)
+    return run.restore(template, run.latest()[1])
 
 
-def write_cfg(path, **changes):
-    cfg = tiny_config(**changes)
+def write_cfg(path, cfg):
     path.write_text(json.dumps(cfg.to_dict()))
     return str(path)
 
@@ -41,35 +38,74 @@ def cli(*args, timeout=300):
                           timeout=timeout)
 
 
-def test_resume_after_sigkill_matches_uninterrupted(tmp_path):
-    cfg_file = write_cfg(tmp_path / "c.json", iterations=12, checkpoint_every=2,
-                         keep_checkpoints=2)
+def logged_iterations(run_dir):
+    """The iterations in ``metrics.jsonl``'s complete lines (one being written is left out)."""
+    path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.exists(path):
+        return []
+    with open(path) as fh:
+        return [json.loads(line)["iteration"] for line in fh if line.endswith("\n")]
+
+
+def checkpointed(run_dir):
+    """The iterations of the run's checkpoints (``checkpoints/ckpt_<iteration>.msgpack``;
+    one being written has another name until it is complete)."""
+    names = os.listdir(os.path.join(run_dir, "checkpoints")) \
+        if os.path.isdir(os.path.join(run_dir, "checkpoints")) else []
+    return sorted(int(m.group(1)) for m in map(re.compile(r"ckpt_(\d{8})\.msgpack$").match,
+                                                names) if m)
+
+
+def test_resume_after_sigkill_matches_uninterrupted(tmp_path, tiny_config):
+    # an iteration here takes some 25 ms (2 cores): the kill, sent within some 10 ms of the
+    # first checkpoint (iteration 4), lands with some 95 iterations (2 s) still to go
+    n = 100
+    cfg_file = write_cfg(tmp_path / "c.json", tiny_config(iterations=n, checkpoint_every=4,
+                                                          keep_checkpoints=2))
     ref, cut = str(tmp_path / "ref"), str(tmp_path / "cut")
     r = cli("train", "--config", cfg_file, "--out", ref, "--no-eval", "--quiet")
     assert r.returncode == 0, r.stderr
-    proc = subprocess.Popen([PY, "-m", "sags_brax.cli", "train", "--config", cfg_file, "--out",
-                             cut, "--no-eval", "--quiet"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    deadline = time.time() + 240
-    while not checkpoint.list_checkpoints(cut) and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(random.uniform(0.0, 0.5))
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done = len(checkpoint.list_checkpoints(cut))
+    # with the final eval: a run that got to its end would write eval.json
+    with open(tmp_path / "cut.err", "w") as err:
+        proc = subprocess.Popen([PY, "-m", "sags_brax.cli", "train", "--config", cfg_file,
+                                 "--out", cut, "--quiet"], stdout=subprocess.DEVNULL,
+                                stderr=err)
+    try:
+        # kill once an iteration past a checkpoint is logged: the resume then drops it
+        deadline = time.time() + 240
+        while True:
+            ck = checkpointed(cut)
+            if ck and any(i > ck[-1] for i in logged_iterations(cut)):
+                break
+            assert proc.poll() is None, \
+                f"the run ended before a kill: {(tmp_path / 'cut.err').read_text()[-2000:]}"
+            assert time.time() < deadline, "no checkpoint within 240 s"
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    # the kill landed mid-run: fewer iterations logged and checkpointed than configured,
+    # and no final eval (the log most likely runs past the last checkpoint: that the
+    # resume drops)
+    logged, ck = logged_iterations(cut), checkpointed(cut)
+    assert logged == list(range(1, len(logged) + 1)) and len(logged) < n, logged
+    assert 4 <= ck[-1] <= len(logged), (ck, len(logged))
+    assert not os.path.exists(os.path.join(cut, "eval.json"))
     r = cli("train", "--resume", cut, "--no-eval", "--quiet")
     assert r.returncode == 0, r.stderr
     a, b = final_state(ref), final_state(cut)
-    assert int(a.iteration) == int(b.iteration) == 12
+    assert int(a.iteration) == int(b.iteration) == n
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))  # bitwise on CPU
     la = [json.loads(line) for line in open(os.path.join(ref, "metrics.jsonl"))]
     lb = [json.loads(line) for line in open(os.path.join(cut, "metrics.jsonl"))]
-    assert [r["iteration"] for r in lb] == list(range(1, 13))
+    assert [r["iteration"] for r in lb] == list(range(1, n + 1))
     for ra, rb in zip(la, lb, strict=True):
         assert {k: v for k, v in ra.items() if k != "wall_time"} == \
             {k: v for k, v in rb.items() if k != "wall_time"}
-    assert done >= 1 and len(checkpoint.list_checkpoints(cut)) == 2  # keeps the last K
+    assert checkpointed(cut) == [n - 4, n]  # keeps the last K
 
 
 def test_corrupt_and_truncated_checkpoints_are_refused(tmp_path, tiny_run, capsys):
@@ -77,7 +113,7 @@ def test_corrupt_and_truncated_checkpoints_are_refused(tmp_path, tiny_run, capsy
 
     run = str(tmp_path / "run")
     shutil.copytree(tiny_run, run)
-    ck = checkpoint.latest_checkpoint(run)
+    ck = RunDir(run).latest()[1]
     data = open(ck, "rb").read()
     open(ck, "wb").write(data[: len(data) // 2])
     assert main(["eval", "--run", run]) == 2
@@ -126,14 +162,14 @@ def test_run_of_another_version_or_bad_config(tmp_path, tiny_run, capsys):
     assert "is not valid JSON" in capsys.readouterr().err
 
 
-def test_divergence_guard_stops_and_keeps_last_good(tmp_path):
+def test_divergence_guard_stops_and_keeps_last_good(tmp_path, tiny_config):
     out = str(tmp_path / "div")
     cfg = tiny_config(iterations=30, lr=1.0, encoder_lr=1.0, checkpoint_every=1)
     with pytest.raises(DivergenceError, match=r"diverged at iteration (\d+): (\w+)") as e:
         sags_brax.train(cfg, out, progress=False, evaluate_at_end=False)
     bad_iter = int(str(e.value).split("iteration ")[1].split(":")[0])
-    ckpts = checkpoint.list_checkpoints(out)
-    assert ckpts and ckpts[-1].endswith(f"ckpt_{bad_iter - 1:08d}.msgpack")
+    ckpts = RunDir(out).checkpoints()
+    assert ckpts and ckpts[-1][0] == bad_iter - 1
     state = final_state(out)
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.agent.q))
     log = [json.loads(line) for line in open(os.path.join(out, "metrics.jsonl"))]
@@ -178,9 +214,10 @@ def test_read_only_output_directory(tmpfs, capsys):
     assert "Read-only file system" in err
 
 
-def test_full_disk_is_one_line_and_leaves_no_partial_checkpoint(tmpfs, tmp_path, capsys):
+def test_full_disk_is_one_line_and_leaves_no_partial_checkpoint(tmpfs, tmp_path, capsys,
+                                                                  tiny_config):
     full = tmpfs(size="96k")
-    cfg_file = write_cfg(tmp_path / "c.json", iterations=3)
+    cfg_file = write_cfg(tmp_path / "c.json", tiny_config(iterations=3))
     code = main(["train", "--config", cfg_file, "--out", str(full / "run"), "--quiet",
                  "--no-eval"])
     err = capsys.readouterr().err.strip().splitlines()

@@ -81,10 +81,9 @@ def test_tuned_temperature_reaches_the_target_entropy():
     assert 0.5 * want_alpha < alpha < 2.0 * want_alpha, (alpha, want_alpha)
 
 
-def test_noise_drawn_ahead_gives_the_keys_actions():
+def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_as_the_key):
     """The trainer's collection draws each step's noise ahead (``learner.noise``); acting
     on it gives the actions and entropies of acting on the key."""
-    from conftest import assert_noise_drawn_ahead_acts_as_the_key
 
     learner = SACLearner(Config(skills=2, alpha=0.1, hidden_layers=1, hidden_size=16),
                          SimpleNamespace(observation_size=3, action_size=2))

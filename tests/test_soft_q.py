@@ -83,10 +83,9 @@ def test_td_learning_recovers_probe_soft_q_values():
     assert q_star[0, 0] - q_star[0, 1] > 0.5
 
 
-def test_noise_drawn_ahead_gives_the_keys_actions():
+def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_as_the_key):
     """The trainer's collection draws each step's Gumbel noise ahead (``learner.noise``);
     acting on it gives the actions, entropies and stored indices of acting on the key."""
-    from conftest import assert_noise_drawn_ahead_acts_as_the_key
 
     from sags_brax import envs
     from sags_brax.config import Config

@@ -13,12 +13,12 @@ from brax.envs.base import Env, State
 import sags_brax
 from sags_brax import evaluation
 from sags_brax.agent import Agent
+from sags_brax.build import make_networks
 from sags_brax.config import Config
 from sags_brax.envs.spec import EvalProtocol, TaskSpec
 from sags_brax.errors import InputError
 from sags_brax.evaluation import coverage_fraction, evaluate, goal_metrics
-from sags_brax.runner import DivergenceError
-from sags_brax.train import make_networks, make_train
+from sags_brax.train import make_train
 
 
 def test_amoeba_spec_declares_its_arena():
@@ -31,14 +31,14 @@ def test_amoeba_spec_declares_its_arena():
         sags_brax.make("amoeba", features="nope")
 
 
-def test_training_defaults_are_declared_in_the_spec_and_applied():
-    from sags_brax.envs import train_defaults
+def test_training_defaults_are_declared_in_the_registry_and_applied():
+    from sags_brax.envs import info
 
     for name in ("amoeba", "planar"):
-        assert dict(sags_brax.make(name).spec.train_defaults) == train_defaults(name) == {}
+        assert dict(info(name).train_defaults) == {}
         assert Config.for_env(name) == Config(env=name)
-    ant = sags_brax.make("ant").spec.train_defaults
-    assert dict(ant) == train_defaults("ant") and ant["hidden_size"] == 256
+    ant = info("ant").train_defaults
+    assert ant["hidden_size"] == 256
     cfg = Config.for_env("ant", num_envs=8)  # a change wins over the env's default
     assert (cfg.num_envs, cfg.hidden_size, cfg.q_updates, cfg.obs_norm) == (8, 256, 512, True)
     assert Config().hidden_size == 128  # Config's own default is untouched
@@ -247,10 +247,9 @@ def test_blown_up_episodes_are_dropped_and_counted():
 
 
 def test_every_episode_blowing_up_stops_the_run(tmp_path):
-    from sags_brax.runner import _check_divergence
+    from sags_brax.hooks import divergence
 
     env = _point3d(blow_up=1.0)
     _, logs = _train(_tiny_config(), env, 1)
     assert logs[0]["all_bad"] == 1.0
-    with pytest.raises(DivergenceError, match="every episode blew up"):
-        _check_divergence(logs[0], 1)
+    assert "every episode blew up" in divergence(logs[0], 1)

@@ -1,16 +1,19 @@
-"""Stopping when done (issue #11): the config field, the bar, and the runner's stop."""
+"""Stopping when done: the config field, the env's rule, and the runner's stop."""
 
+import dataclasses
 import json
 import os
 
 import jax
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 import sags_brax
-from sags_brax import checkpoint, stopping
+from sags_brax import envs, programs, stopping
 from sags_brax.config import Config, ConfigError, from_dict
+from sags_brax.rundir import RunDir
+
+FIRST = envs.info("amoeba").stopping.first_check
 
 
 def test_stop_every_resolves_where_it_was_measured():
@@ -31,7 +34,7 @@ def test_stop_every_resolves_where_it_was_measured():
 
 
 def test_meets_the_bar_by_hand():
-    bar = stopping.BARS["amoeba"]
+    bar = envs.info("amoeba").stopping.bar
     ok = {"goal_hit": 0.98, "goal_end": 0.95, "goal_steps": 40.0, "coverage": 0.75}
     assert stopping.meets(ok, bar)                          # every bound is inclusive
     for k, v in (("goal_hit", 0.97), ("goal_end", 0.94), ("goal_steps", 40.1),
@@ -42,14 +45,16 @@ def test_meets_the_bar_by_hand():
 
 
 def test_the_rule_is_the_bar_with_a_margin():
-    for env, bar in stopping.BARS.items():
-        rule = stopping.RULES[env]
+    rules = [i.stopping for i in envs.REGISTRY.values() if i.stopping is not None]
+    assert rules
+    for r in rules:
+        bar, rule = r.bar, r.rule
         assert set(rule) == set(bar)
         for k, (op, v) in bar.items():
             assert rule[k][0] == op and (rule[k][1] >= v if op == ">=" else rule[k][1] <= v)
 
 
-def test_run_stops_at_the_first_passing_check(tmp_path, monkeypatch):
+def test_run_stops_at_the_first_passing_check(tmp_path, monkeypatch, tiny_config):
     calls = []
 
     def fake(agent):  # the bar passes at the second check
@@ -66,7 +71,7 @@ def test_run_stops_at_the_first_passing_check(tmp_path, monkeypatch):
     checked = [r["iteration"] for r in agent.metrics if "val_goal_hit" in r]
     assert checked == [30, 32]
     # the stopping iteration is checkpointed and evaluated; the ceiling stays in the config
-    assert os.path.basename(checkpoint.latest_checkpoint(out)) == "ckpt_00000032.msgpack"
+    assert os.path.basename(RunDir(out).latest()[1]) == "ckpt_00000032.msgpack"
     with open(os.path.join(out, "eval.json")) as fh:
         ev = json.load(fh)
     assert ev["iterations"] == 32 and ev["stopped_early"] is True
@@ -75,10 +80,10 @@ def test_run_stops_at_the_first_passing_check(tmp_path, monkeypatch):
 
 
 def test_checks_start_at_the_first_check():
-    first = stopping.FIRST_CHECK["amoeba"]
-    assert [i for i in range(1, 51) if stopping.checks_at("amoeba", i, 5)] == \
-        list(range(first, 51, 5)) and first % 5 == 0
-    assert not any(stopping.checks_at("amoeba", i, 0) for i in range(1, 51))
+    every5, never = Config(stop_every=5), Config(stop_every=0)
+    assert [i for i in range(1, 51) if stopping.checks_at(every5, i)] == \
+        list(range(FIRST, 51, 5)) and FIRST == 30
+    assert not any(stopping.checks_at(never, i) for i in range(1, 51))
 
 
 def _passing_at(need: dict):
@@ -94,7 +99,7 @@ def _passing_at(need: dict):
     return fake, calls
 
 
-def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
+def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch, tiny_config):
     """Each member stops at its own first passing check and keeps that state while the
     others go on; the program ends when the last has stopped or at the ceiling."""
     fake, calls = _passing_at({7: 1, 8: 2, 9: 99})  # seed -> the check that passes
@@ -111,9 +116,9 @@ def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
     # a stopped member is the state it stopped with (its checkpoint there), not the
     # program's last
     for name, agent, it in zip(names, agents, (30, 32, 36), strict=True):
-        ck = checkpoint.latest_checkpoint(os.path.join(out, name))
-        assert os.path.basename(ck) == f"ckpt_{it:08d}.msgpack"
-        _, enc = checkpoint.restore_params(ck, agent.config)
+        run = RunDir(os.path.join(out, name))
+        assert run.latest()[0] == it
+        _, enc = run.load_params(agent.config, agent.env)
         for a, b in zip(jax.tree.leaves(enc), jax.tree.leaves(agent.enc_params), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert not np.allclose(jax.tree.leaves(agents[0].enc_params)[0],
@@ -121,8 +126,7 @@ def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch):
 
 
 def test_fewer_members_go_on_in_a_smaller_program():
-    from sags_brax.runner import _fewer
-
+    _fewer = programs.fewer
     assert _fewer([0, 5], 8, 1) is None                      # more than one a device going
     assert _fewer([6], 8, 1) == [6]
     assert _fewer([1, 6], 8, 2) == [1, 6]
@@ -132,26 +136,24 @@ def test_fewer_members_go_on_in_a_smaller_program():
     assert _fewer([], 8, 1) is None
 
 
-def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch):
+def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch, tiny_config):
     """Once a sweep's members still going fit one a device, the program is rebuilt for
     them alone; a member that goes on trains as it would have in the whole program (float
     tolerance: another batch size), and a stopped member keeps its state."""
-    from sags_brax import runner
-
     def run(out, compact):
         fake, _ = _passing_at({3: 1, 4: 1, 5: 99, 6: 1})  # seed -> the check that passes
         monkeypatch.setattr(stopping, "validate", fake)
-        monkeypatch.setitem(stopping.FIRST_CHECK, "amoeba", 2)  # checks at 2, 4, 6
+        _first_check(monkeypatch, 2)  # checks at 2, 4, 6
         sizes = []
-        gather = runner._gather
+        fewer = programs.fewer
 
-        def spy(state, places, shardings=None):
-            sizes.append(len(places))
-            return gather(state, places, shardings)
+        def spy(*args):
+            keep = fewer(*args)
+            if keep is not None:
+                sizes.append(len(keep))
+            return keep
 
-        monkeypatch.setattr(runner, "_gather", spy)
-        if not compact:
-            monkeypatch.setattr(runner, "_fewer", lambda *a: None)
+        monkeypatch.setattr(programs, "fewer", spy if compact else lambda *a: None)
         _, agents = sags_brax.sweep(tiny_config(iterations=8, stop_every=2, seed=3,
                                                 checkpoint_every=100),
                                     str(out), seeds=4, progress=False, evaluate_at_end=False)
@@ -172,33 +174,39 @@ def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-3, atol=2e-3)
 
 
-def test_real_validation_runs_on_a_trained_agent(tmp_path):
-    """The check itself on a (barely trained) agent: metrics logged, bar not met, the run
-    goes to its ceiling."""
-    first = stopping.FIRST_CHECK["amoeba"]
-    cfg = tiny_config(iterations=first + 1, stop_every=first)
-    agent = sags_brax.train(cfg, None, progress=False, evaluate_at_end=False)
-    assert [r["iteration"] for r in agent.metrics] == list(range(1, first + 2))
-    val = agent.metrics[first - 1]
-    assert 0.0 <= val["val_goal_hit"] <= 1.0 and 0.0 <= val["val_coverage"] <= 1.0
-    assert 1.0 <= val["val_goal_steps"] <= 400.0
+def _first_check(monkeypatch, first: int) -> None:
+    """Amoeba's stopping rule checked from iteration ``first`` on, for this test."""
+    info = envs.REGISTRY["amoeba"]
+    monkeypatch.setitem(envs.REGISTRY, "amoeba", dataclasses.replace(
+        info, stopping=dataclasses.replace(info.stopping, first_check=first)))
 
 
-def test_the_eval_kernels_are_compiled_while_training():
-    """The warm-up thread (runner._warm_eval) fills the jit caches the checks and the final
-    eval use: both plan kernels (goals, tours) and the rollouts, for the run's structure."""
-    import jax
+def test_real_validation_runs_on_a_trained_agent(tmp_path, monkeypatch, tiny_config):
+    """The check itself on a (barely trained) agent: its metrics are the validation eval
+    of the agent at that iteration (recomputed from its checkpoint), the bar is not met
+    and the run goes to its ceiling. The check's kernels were compiled by the warm-up's
+    eval of the untrained agent (a structure no other test compiles), which the check
+    waited for: it traces nothing new, so the loop's clock times no compile."""
+    traced = []
+    inner = stopping.validate
 
-    from sags_brax import batched
-    from sags_brax.agent import Agent
-    from sags_brax.agents import make_learner
-    from sags_brax.runner import _warm_eval
-    from sags_brax.train import init_networks, make_env, make_networks
+    def spy(agent):
+        before = dict(programs.eval_kernels(agent).traces)
+        out = inner(agent)
+        traced.append((before, dict(programs.eval_kernels(agent).traces)))
+        return out
 
-    cfg = tiny_config(skills=3)  # a structure no other test compiles
-    env = make_env(cfg)
-    state, ep, _ = init_networks(make_networks(cfg, env), env.spec, jax.random.PRNGKey(0))
-    initial = (make_learner(cfg, env).policy_params(state), ep)
-    _warm_eval(cfg, env, initial).join(timeout=600)
-    k = batched.kernels(Agent(cfg, *initial, env))
-    assert k.traces["plans"] == 2 and k.traces["rollouts"] >= 1
+    monkeypatch.setattr(stopping, "validate", spy)
+    cfg = tiny_config(iterations=FIRST + 1, stop_every=FIRST, skills=3)
+    out = str(tmp_path / "run")
+    agent = sags_brax.train(cfg, out, progress=False, evaluate_at_end=False)
+    assert [r["iteration"] for r in agent.metrics] == list(range(1, FIRST + 2))
+    [(check_before, check_after)] = traced
+    assert check_before == check_after and check_before["plans"] >= 1
+    val = agent.metrics[FIRST - 1]
+    run = RunDir(out)
+    at_check = sags_brax.Agent(cfg, *run.load_params(cfg, agent.env,
+                                                     run.checkpoint_path(FIRST)), agent.env)
+    again = inner(at_check)
+    assert not again.pop("passed")
+    assert {k: val[f"val_{k}"] for k in again} == again

@@ -121,20 +121,35 @@ def ant_agent(ant_run):
     return sags_brax.load(ant_run)
 
 
-def test_short_sags_run_on_ant_writes_a_loadable_run(ant_agent):
-    from sags_brax import batched
+def test_short_sags_run_on_ant_writes_a_loadable_run(ant_agent, eval_records):
+    from sags_brax import programs
 
     loaded = ant_agent
     assert loaded.nets.learner.name == "sac" and loaded.spec.name == "ant"
     proto = loaded.spec.protocol.replace(goals=1, goal_steps=STEPS, coverage_skills=1,
                                          coverage_steps=STEPS, log_q_episodes=1)
     ev = sags_brax.evaluate(loaded, seed=1, protocol=proto)
-    assert ev["env"] == "ant" and ev["coverage_cells"] >= 1 and ev["coverage"] >= 1
-    assert 0.0 <= ev["goal_hit"] <= 1.0 and ev["random_policy"]["coverage_cells"] >= 1
+    assert ev["env"] == "ant" and 0.0 <= ev["goal_hit"] <= 1.0
+    # coverage recomputed from the eval's own coverage rollouts (the agent's, the random
+    # actions' and the untrained agent's): unbounded, it is the count of the cells of side
+    # protocol.cell (1.0 here) of the torso's (x, y) that they visit, as METRA counts them
+    cov = [r for r in eval_records if r["kind"] == "rollouts" and r["steps"] == STEPS
+           and len(r["w"]) == 1 and r["alpha"] == proto.coverage_alpha]
+    rows = {"agent": [r for r in cov if r["agent"] is loaded and not r["random"]],
+            "random_policy": [r for r in cov if r["agent"] is loaded and r["random"]],
+            "untrained": [r for r in cov if r["agent"] is not loaded]}
+    assert [len(v) for v in rows.values()] == [1, 1, 1], [len(v) for v in rows.values()]
+    for name, (r,) in rows.items():
+        row = ev if name == "agent" else ev[name]
+        xy = r["pos"].reshape(-1, 2)
+        assert xy.shape == (STEPS + 1, 2) and np.isfinite(xy).all()
+        cells = {(int(i), int(j)) for i, j in np.floor(xy / proto.cell)}
+        assert row["coverage_cells"] == len(cells), (name, row["coverage_cells"], cells)
+        assert row["coverage"] == float(len(cells)), name
     assert ev["waypoint_done"] is None  # the suite protocol has no tours
     # the agent, the random policy and the untrained row (its parameters initialised
     # afresh, the loaded ones restored from disk) ran through one trace of each kernel
-    assert batched.kernels(loaded).traces == {"rollouts": 1, "plans": 1}
+    assert programs.eval_kernels(loaded).traces == {"rollouts": 1, "plans": 1}
 
 
 def test_render_suite_agent_video(gl, ant_run, ant_agent, tmp_path, capsys):

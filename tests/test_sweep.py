@@ -6,20 +6,25 @@ import os
 
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 import sags_brax
 from sags_brax.cli import main
 from sags_brax.sweep import SweepError, members, parse_grid
 
 KEYS = ("log_q", "reward", "q_loss", "encoder_loss", "latent_step")
+RTOL = ATOL = 2e-3  # a member against its single run: one program against another
+
+
+def _excess(a, b):
+    """How far ``a`` is from ``b`` in units of the tolerance (<= 1: equal to it)."""
+    return float((np.abs(a - b) / (ATOL + RTOL * np.abs(b))).max())
 
 
 def _curves(agent):
     return np.array([[r[k] for k in KEYS] for r in agent.metrics])
 
 
-def test_member_equals_single_run(tmp_path):
+def test_member_equals_single_run(tmp_path, tiny_config):
     cfg = tiny_config(iterations=3, seed=5)
     out = str(tmp_path / "sweep")
     names, agents = sags_brax.sweep(cfg, out, seeds=2, grid={"lr": [1e-3, 3e-4]},
@@ -29,10 +34,11 @@ def test_member_equals_single_run(tmp_path):
         member = agents[k]
         assert member.config == cfg.replace(seed=5 + k % 2, lr=[1e-3, 3e-4][k // 2])
         single = sags_brax.train(member.config, progress=False, evaluate_at_end=False)
-        np.testing.assert_allclose(_curves(member), _curves(single), rtol=2e-3, atol=2e-3)
-    # members really differ (the seed and the rate reach the program)
-    assert np.abs(_curves(agents[0]) - _curves(agents[1])).max() > 1e-2
-    assert np.abs(_curves(agents[0]) - _curves(agents[2])).max() > 1e-3
+        np.testing.assert_allclose(_curves(member), _curves(single), rtol=RTOL, atol=ATOL)
+    # members really differ (the seed and the rate reach the program), by far more than
+    # the tolerance above accepts (some 100 times here): a rate without effect fails
+    assert _excess(_curves(agents[0]), _curves(agents[1])) > 10  # another seed
+    assert _excess(_curves(agents[0]), _curves(agents[2])) > 10  # another rate
 
     # each member is a normal run directory: loadable, resumable
     d = os.path.join(out, names[3])
@@ -47,7 +53,7 @@ def test_member_equals_single_run(tmp_path):
     assert "| lr | members |" in open(os.path.join(out, "summary.md")).read()
 
 
-def test_summary_means_over_seeds():
+def test_summary_means_over_seeds(tiny_config):
     from sags_brax.sweep import summarise
 
     class A:
@@ -68,14 +74,14 @@ def test_summary_means_over_seeds():
     (2, {"bogus": [1.0]}, "--grid bogus: no such config field"),
     (1, {"alpha": [0.1, -1.0]}, "--grid: alpha: -1.0 is out of range"),
 ])
-def test_bad_sweeps_fail_before_writing(tmp_path, seeds, grid, match):
+def test_bad_sweeps_fail_before_writing(tmp_path, seeds, grid, match, tiny_config):
     out = tmp_path / "never"
     with pytest.raises(SweepError, match=match):
         sags_brax.sweep(tiny_config(), str(out), seeds=seeds, grid=grid, progress=False)
     assert not out.exists()
 
 
-def test_parse_grid():
+def test_parse_grid(tiny_config):
     assert parse_grid(["lr=1e-3,3e-4", "alpha=0.1"]) == {"lr": [1e-3, 3e-4], "alpha": [0.1]}
     with pytest.raises(SweepError, match="expected comma-separated numbers"):
         parse_grid(["lr=fast"])
@@ -98,7 +104,7 @@ def test_cli_sweep_errors(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_sweep_dir_is_refused_unless_forced_and_ours(tmp_path):
+def test_sweep_dir_is_refused_unless_forced_and_ours(tmp_path, tiny_config):
     from sags_brax.runner import RunDirError
 
     out = tmp_path / "taken"

@@ -4,7 +4,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 import sags_brax
 from sags_brax.agent import Agent
@@ -24,7 +23,7 @@ def tree_equal(a, b):
                                                            jax.tree.leaves(b), strict=True))
 
 
-def test_target_network_really_refreshes():
+def test_target_network_really_refreshes(tiny_config):
     # one training iteration of 10 updates with a refresh every 5: the target is the latest
     s0, s1, _, _ = one_step(tiny_config(q_updates=10, target_period=5))
     q1 = s1.agent  # the soft-Q learner's state
@@ -32,7 +31,7 @@ def test_target_network_really_refreshes():
     # the same 10 updates of the learner alone (a small program, not a whole iteration)
     # from that iteration's buffer, with other periods
     from sags_brax.agents import make_learner
-    from sags_brax.train import make_env
+    from sags_brax.build import make_env
 
     idx = s1.buffer.sample_indices(jax.random.PRNGKey(3), (10, 32))
 
@@ -50,7 +49,7 @@ def test_target_network_really_refreshes():
 
 
 @pytest.mark.parametrize("relabel", [True, False])
-def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
+def test_rewards_use_encoder_before_its_update_and_relabel(relabel, tiny_config):
     from sags_brax.encoder import encode
     from sags_brax.skills import sags_reward
 
@@ -61,7 +60,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
     s2, _ = jax.jit(step)(s1)
     assert not tree_equal(s1.enc_params, s0.enc_params)
     b = s2.buffer
-    from sags_brax.train import make_env, make_networks
+    from sags_brax.build import make_env, make_networks
 
     nets = make_networks(cfg, make_env(cfg))
 
@@ -85,7 +84,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel):
                                    atol=TOL)
 
 
-def test_relabelling_by_batch_equals_relabelling_the_buffer():
+def test_relabelling_by_batch_equals_relabelling_the_buffer(tiny_config):
     """The two relabelling passes give the updates the same rewards: after two iterations
     (the second relabels the first's episodes with a moved encoder) the Q-networks agree."""
     cfg = tiny_config(relabel=True, encoder_lr=1e-2, q_updates=3)
@@ -98,7 +97,10 @@ def test_relabelling_by_batch_equals_relabelling_the_buffer():
         s, m = jstep(s)
         out.append((s, m))
     (sb, mb), (sa, ma) = out
-    np.testing.assert_allclose(float(mb["q_loss"]), float(ma["q_loss"]), rtol=1e-3)
+    # the losses agree to float32 rounding of the rewards' batch shapes (3.5e-6 relative
+    # here); relabelling or not moves them some 0.4 (below)
+    RTOL = 1e-4
+    np.testing.assert_allclose(float(mb["q_loss"]), float(ma["q_loss"]), rtol=RTOL)
     # The networks agree to rounding, entry by entry, but for the rare entry whose gradient
     # is rounding noise: Adam's first steps are about lr * sign(g) whatever |g| is, so
     # such an entry may move +-lr on one path and -+lr on the other (one entry of 16,384,
@@ -113,10 +115,12 @@ def test_relabelling_by_batch_equals_relabelling_the_buffer():
     s = init(jax.random.PRNGKey(0))
     s, _ = jax.jit(step)(s)
     _, m0 = jax.jit(step)(s)
-    assert abs(float(m0["q_loss"]) - float(mb["q_loss"])) > 1e-3 * abs(float(mb["q_loss"]))
+    # (by far more than the tolerance above accepts: 100 times)
+    q0, qb = float(m0["q_loss"]), float(mb["q_loss"])
+    assert abs(q0 - qb) > 100 * RTOL * abs(qb), (q0, qb)
 
 
-def test_same_seed_same_metrics_other_seed_differs():
+def test_same_seed_same_metrics_other_seed_differs(tiny_config):
     runs = [sags_brax.train(tiny_config(seed=s), progress=False, evaluate_at_end=False).metrics
             for s in (0, 0, 1)]
     strip = lambda log: [{k: v for k, v in r.items() if k != "wall_time"} for r in log]

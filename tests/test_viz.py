@@ -6,23 +6,23 @@ import os
 import matplotlib.image
 import numpy as np
 import pytest
-from conftest import tiny_config
 
 from sags_brax import viz
 from sags_brax.cli import main
+from sags_brax.planning import field_base
 
 DPI = 40
 
 
-def untrained(skills=None):
+def untrained(tiny_config, skills=None):
     from sags_brax.agent import untrained as fresh
 
     return fresh(tiny_config(skills=skills))
 
 
 @pytest.fixture(scope="module")
-def agent():
-    return untrained(2)
+def agent(tiny_config):
+    return untrained(tiny_config, 2)
 
 
 def check_png(path, size_in):
@@ -55,8 +55,8 @@ def test_path_figures(agent, tmp_path, fn, kw, kind):
 
 
 @pytest.mark.parametrize("skills, rows, cols", [(2, 1, 2), (5, 2, 4)])
-def test_latent_field_has_one_panel_per_skill(tmp_path, skills, rows, cols):
-    a = untrained(skills)
+def test_latent_field_has_one_panel_per_skill(tmp_path, skills, rows, cols, tiny_config):
+    a = untrained(tiny_config, skills)
     paths = viz.latent_field(a, str(tmp_path / "lf"), grid=9, arrows=5, dpi=DPI)
     pw, ph = viz.SIZES["latent_field"]
     check(paths, (pw * cols, ph * rows))
@@ -64,7 +64,7 @@ def test_latent_field_has_one_panel_per_skill(tmp_path, skills, rows, cols):
 
 def test_latent_field_values_match_the_encoder(agent):
     xy, lat, grads = viz.batched.latent_field(agent, 5)
-    feat = np.tile(np.asarray(viz.batched.field_base(agent.spec)), (25, 1))
+    feat = np.tile(np.asarray(field_base(agent.spec)), (25, 1))
     feat[:, :2] = xy.reshape(-1, 2)
     np.testing.assert_allclose(lat.reshape(-1, 2), agent.encode(feat), rtol=1e-4, atol=1e-4)
     assert grads.shape == (5, 5, 2, 2)
@@ -139,7 +139,25 @@ def test_figures_cli(tiny_run, tmp_path, capsys):
                                        "training_curves_n2.png"]
     assert str(out / "fig1_latent_field_n2.png") in printed
     geo = json.loads((out / "geometry_n2.json").read_text())
-    assert 0 <= geo["gradient_angle"]["mean_deg"] <= 90
+    # the mean angle between the lines of grad L_0 and grad L_1 over the 21 x 21 lattice
+    # of Amoeba's arena [-1, 1]^2, recomputed here: the run's encoder differentiated, then
+    # the angles in numpy
+    import jax
+
+    import sags_brax
+
+    agent = sags_brax.load(tiny_run)
+    g = geo["grid"]
+    xs = np.linspace(-1.0, 1.0, g, dtype=np.float32)
+    xy = np.stack(np.meshgrid(xs, xs), axis=-1).reshape(-1, 2)
+    grads = np.asarray(jax.vmap(jax.jacfwd(agent.encode))(xy), np.float64)  # [., skill, xy]
+    g0, g1 = grads[:, 0], grads[:, 1]
+    cos = np.abs((g0 * g1).sum(-1)) / np.linalg.norm(g0, axis=-1) / np.linalg.norm(g1, axis=-1)
+    angle = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    assert geo["gradient_angle"]["points"] == g * g == 441
+    # (float64 here: the jacobian's rows and columns swapped are 0.06 degree off)
+    assert geo["gradient_angle"]["mean_deg"] == pytest.approx(angle.mean(), abs=1e-6)
+    assert geo["gradient_angle"]["median_deg"] == pytest.approx(np.median(angle), abs=1e-6)
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -19,21 +19,20 @@ Amoeba and planar bodies, else ``sac``).
 
 from __future__ import annotations
 
+from sags_brax import envs
+from sags_brax.agents import sac, soft_q
+
 AGENTS = ("soft_q", "sac")
 
 
 def agent_name(config, env) -> str:
     """The learner ``config.agent`` asks for; ``auto`` picks by the env's action space."""
-    from sags_brax import envs
-
     if config.agent != "auto":
         return config.agent
     return "soft_q" if envs.has_action_table(env) else "sac"
 
 
 def make_learner(config, env):
-    from sags_brax.agents import sac, soft_q
-
     name = agent_name(config, env)
     if name == "soft_q":
         return soft_q.SoftQLearner(config, env)

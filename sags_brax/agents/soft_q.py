@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from sags_brax import envs
 from sags_brax.networks import MLP, q_input, scaled_update
 
 
@@ -72,8 +73,6 @@ class SoftQLearner:
     action_dtype = jnp.int32
 
     def __init__(self, config, env):
-        from sags_brax import envs
-
         self.cfg = config
         self.table = envs.action_table(env)
         self.obs_size, self.n = env.observation_size, config.skills

@@ -5,20 +5,25 @@ for the method, the same env-step budget and ``--seeds`` seeds (each method's se
 program), evaluates every run with the same protocol, and writes a table per env to
 ``--report`` (default results/COMPARE.md; with compare.json and figures/compare_<env>.png
 beside it; other envs already there are kept). Run directories go under
-``--out``/<env>/<method>/. See sags_brax/compare.py.
+``--out``/<env>/<method>/. Each method's record keeps this command line, the commit, the
+date, the core count, the JAX devices and the eval seeds (``provenance``); COMPARE.md
+opens with them. See sags_brax/compare.py.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
+from sags_brax.commands.args import UsageError, check_count
+from sags_brax.commands.figures import parse_list
+from sags_brax.compare import command_line, compare
+from sags_brax.config import parse_override
+from sags_brax.methods import METHODS
+
 
 def add_parser(sub) -> None:
-    import argparse
-
-    from sags_brax.methods import METHODS
-
     p = sub.add_parser("compare", help="train and evaluate SAGS, DIAYN and METRA alike on "
                        "one env", description=__doc__.split("\n\n", 1)[1],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -45,12 +50,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from sags_brax.cli import UsageError, check_count
-    from sags_brax.commands.figures import parse_list
-    from sags_brax.compare import compare
-    from sags_brax.config import parse_override
-    from sags_brax.methods import METHODS
-
     methods = parse_list(args.methods, METHODS, "methods")
     check_count("--seeds", args.seeds)
     check_count("--eval-seed", args.eval_seed, lo=0)
@@ -63,7 +62,7 @@ def run(args) -> int:
             changes[k] = getattr(args, k)
     res = compare(args.env, args.out, methods=methods, seeds=args.seeds, report=args.report,
                   eval_seed=args.eval_seed, force=args.force, progress=not args.quiet,
-                  note=args.note, **changes)
+                  note=args.note, command=command_line(args), **changes)
     print(f"compared {', '.join(methods)} on {args.env}: {args.report}", file=sys.stderr)
     print(json.dumps({m: r["summary"] for m, r in res["methods"].items()}))
     return 0

@@ -13,16 +13,21 @@ to: runs without are skipped for those with a one-line note.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
+
+from sags_brax.agent import load
+from sags_brax.commands.args import UsageError
+from sags_brax.composition import skill_geometry
+from sags_brax.fileio import atomic_write
+from sags_brax.viz import FIGURE_KINDS, paper_figures
 
 ALLOWED_FORMATS = ("png", "pdf", "svg")
 
 
 def add_parser(sub) -> None:
-    from sags_brax.viz import FIGURE_KINDS
-
     p = sub.add_parser("figures", help="draw the paper's figures (Figs. 1-8) and training "
                        "curves for trained runs", description=__doc__.split("\n\n", 1)[1],
                        formatter_class=_raw())
@@ -41,14 +46,10 @@ def add_parser(sub) -> None:
 
 
 def _raw():
-    import argparse
-
     return argparse.RawDescriptionHelpFormatter
 
 
 def parse_list(text: str, allowed, what: str) -> tuple[str, ...]:
-    from sags_brax.cli import UsageError
-
     items = tuple(t for t in text.replace(" ", "").split(",") if t)
     bad = [t for t in items if t not in allowed]
     if bad or not items:
@@ -58,10 +59,6 @@ def parse_list(text: str, allowed, what: str) -> tuple[str, ...]:
 
 
 def run(args) -> int:
-    from sags_brax.agent import load
-    from sags_brax.cli import UsageError
-    from sags_brax.viz import FIGURE_KINDS, paper_figures
-
     formats = parse_list(args.formats, ALLOWED_FORMATS, "format")
     kinds = parse_list(args.only, FIGURE_KINDS, "figure kind") if args.only else FIGURE_KINDS
     if args.dpi < 10 or args.dpi > 1200:
@@ -84,9 +81,6 @@ def run(args) -> int:
             for p in paths:
                 print(p)
         if args.measure:
-            from sags_brax.checkpoint import atomic_write
-            from sags_brax.composition import skill_geometry
-
             geo = skill_geometry(agent)
             if "note" in geo:  # no 2-D position in the features: nothing to measure
                 print(f"  {geo['note']}", file=sys.stderr)

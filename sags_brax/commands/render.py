@@ -7,6 +7,10 @@ import json
 import os
 import sys
 
+from sags_brax import render
+from sags_brax.agent import load
+from sags_brax.commands.args import UsageError, check_count, check_number, parse_vector
+
 EPILOG = """what is filmed (any mix; each gives one rollout, tiled or in sequence):
   --skill W        a skill w = A * C, comma separated, one entry per skill (repeatable;
                    several in one value separated by ';' or spaces); L1-normalised
@@ -72,8 +76,6 @@ def add_parser(sub) -> None:
 
 
 def _skills(texts: list[str]) -> list[list[float]]:
-    from sags_brax.cli import parse_vector
-
     out = []
     for text in texts:
         for item in text.replace(";", " ").split():
@@ -82,8 +84,6 @@ def _skills(texts: list[str]) -> list[list[float]]:
 
 
 def _route_items(text: str) -> list[str]:
-    from sags_brax.cli import UsageError
-
     items = text.replace(";", " ").split()
     if not items:
         raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
@@ -93,8 +93,6 @@ def _route_items(text: str) -> list[str]:
 def parse_point(text: str, spec, what: str = "goal") -> list[float]:
     """A point of ``spec``'s position plane from ``"x,y"`` (``"x"`` for a 1-D plane), else a
     one-line ``UsageError`` (the bounds are checked by the renderer)."""
-    from sags_brax.cli import UsageError, parse_vector
-
     p = spec.position_size
     v = parse_vector(text, what)
     if len(v) != p:
@@ -109,8 +107,6 @@ def parse_route(text: str, spec) -> list[list[float]]:
 
 
 def run(args) -> int:
-    from sags_brax.cli import UsageError, check_count, check_number, parse_vector
-
     check_count("--steps", args.steps)
     check_number("--alpha", args.alpha)
     if args.radius is not None:
@@ -129,14 +125,10 @@ def run(args) -> int:
         raise UsageError(f"--random must be >= 0, got {random}")
     out = args.out or os.path.join(args.run, "render.mp4")
 
-    from sags_brax import render
-
     render.check_size(args.width, args.height, 20.0 if args.fps is None else args.fps)
     if os.path.splitext(out)[1].lower() not in render.CODECS:
         raise UsageError(f"--out {out!r}: the video must end in {' or '.join(render.CODECS)}")
     render.gl_backend()  # fail on missing GL before loading and compiling anything
-
-    from sags_brax.agent import load
 
     agent = load(args.run)
     spec = agent.spec

@@ -9,35 +9,51 @@ figure. An untrained agent of each n is measured the same way, as the chance lev
 Writes ``OUT/REPORT.md`` (tables per seed with mean +- std, the paper's claims with the
 measurement and a verdict, the figures), ``OUT/metrics.json`` (every number) and
 ``OUT/figures/``. Runs go to ``--runs`` (default ``runs/reproduce``, not committed).
+Both files record how they were made (``provenance``: the command line, the commit, the
+date, the core count, the JAX devices and every run's eval seed). Each claim is graded for
+the trained runs and for the untrained agent by the same rule: one the untrained agent
+passes too is "not shown".
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
 import platform
+import shlex
 import sys
 import time
 
+import jax
 import numpy as np
+
+from sags_brax import batched, envs
+from sags_brax.agent import load, untrained
+from sags_brax.commands.args import UsageError, split_cores
+from sags_brax.commands.figures import ALLOWED_FORMATS, parse_list
 
 # The report is written by two modules beside this one (this one trains, measures and
 # draws): the claims and their verdicts, and the tables and REPORT.md. Their public names
 # are re-exported here.
 from sags_brax.commands.reproduce_claims import claims  # noqa: F401
 from sags_brax.commands.reproduce_report import table, write_report  # noqa: F401
+from sags_brax.compare import command_line, provenance
+from sags_brax.composition import skill_geometry
+from sags_brax.config import DEFAULT_Q_UPDATES, Config, parse_override
+from sags_brax.evaluation import evaluate
+from sags_brax.fileio import atomic_write
+from sags_brax.runner import train
+from sags_brax.viz import figure_name, paper_figures, read_metrics, training_curves
 
 DEFAULT_SKILLS = (2, 8)
 RUNS_DIR = os.path.join("runs", "reproduce")
 REPRODUCE_ITERATIONS = 250  # the schedule results/REPORT.md was measured with
-REPRODUCE_Q_UPDATES = {"amoeba": 200}  # and its Q updates per iteration, at every n
 SWEEP_ALPHAS = (0.0, 0.01, 0.25)
 
 
 def add_parser(sub) -> None:
-    import argparse
-
     p = sub.add_parser("reproduce", help="train n = 2 and n = 8 for several seeds, make "
                        "every figure and write results/REPORT.md",
                        description=__doc__.split("\n\n", 1)[1],
@@ -63,8 +79,6 @@ def add_parser(sub) -> None:
 
 
 def parse_seeds(text: str) -> list[int]:
-    from sags_brax.cli import UsageError
-
     t = text.replace(" ", "")
     try:
         if "," in t:
@@ -83,8 +97,6 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def parse_skills(text: str) -> list[int]:
-    from sags_brax.cli import UsageError
-
     try:
         sk = [int(s) for s in text.replace(" ", "").split(",") if s]
     except ValueError:
@@ -96,25 +108,19 @@ def parse_skills(text: str) -> list[int]:
 
 
 def run(args) -> int:
-    from sags_brax.cli import split_cores
-
     split_cores()  # before JAX starts: each run's encoder updates on the second core
-    from sags_brax.commands.figures import ALLOWED_FORMATS, parse_list
-    from sags_brax.config import parse_override
-
     overrides = dict(parse_override(t) for t in args.set)
     for k in ("skills", "seed", "iterations", "env"):
         if k in overrides:
-            from sags_brax.cli import UsageError
-
             raise UsageError(f"--set {k}=... is not allowed here; use --{k}"
                              + ("s" if k in ("skills", "seed") else ""))
     formats = parse_list(args.formats, ALLOWED_FORMATS, "format")
-    argv = sys.argv[2:] if sys.argv[1:2] == ["reproduce"] else sys.argv[1:]
+    command = command_line(args)
+    argv = [a for a in shlex.split(command)[1:] if a != "--no-compile-cache"][1:]
     reproduce(parse_seeds(args.seeds), parse_skills(args.skills), iterations=args.iterations,
               env=args.env, overrides=overrides, out=args.out, runs_dir=args.runs,
               reuse=args.reuse, figures=not args.no_figures, formats=formats,
-              progress=not args.quiet, argv=argv)
+              progress=not args.quiet, argv=argv, command=command)
     return 0
 
 
@@ -135,10 +141,6 @@ def planning_sweep(agent, alphas=SWEEP_ALPHAS, goals: int = 100, steps: int = 40
     (``spec.sample_goals``: uniform in [-0.9, 0.9]^2 on Amoeba; a fresh start at the
     origin each) at each temperature, arrival within ``radius`` (default the protocol's):
     ``{alpha: {goal_hit, goal_end}}``; None where the env cannot plan."""
-    import jax
-
-    from sags_brax import batched
-
     spec = agent.env.spec
     if not spec.can_plan:
         return None
@@ -170,19 +172,12 @@ def measure(agent, seed: int) -> dict:
     """Geometry and the planning sweep of one agent (the eval comes from training); for
     an env without a 2-D position in its features the geometry is only a ``note``, and
     the sweep is None where it cannot plan."""
-    import jax
-
-    from sags_brax.composition import skill_geometry
-
     geo = skill_geometry(agent, key=jax.random.PRNGKey(seed))
     return {"geometry": geo, "sweep": planning_sweep(agent, seed=seed)}
 
 
 def _finished_run(run_dir: str, config):
     """The agent of a finished run in ``run_dir`` made with ``config``, or None."""
-    from sags_brax.agent import load
-    from sags_brax.viz import read_metrics
-
     try:
         with open(os.path.join(run_dir, "config.json")) as fh:
             if json.load(fh) != config.to_dict():
@@ -207,23 +202,25 @@ def report_fields(env: str, iterations=None, overrides=None) -> dict:
     if iterations is not None:
         fields["iterations"] = iterations
     fields.setdefault("iterations", REPRODUCE_ITERATIONS)
-    if env in REPRODUCE_Q_UPDATES:
-        fields.setdefault("q_updates", REPRODUCE_Q_UPDATES[env])
+    if "q_updates" not in envs.info(env).train_defaults:  # not an env's measured schedule
+        fields.setdefault("q_updates", DEFAULT_Q_UPDATES)
     fields.setdefault("stop_every", 0)
     return fields
 
 
 def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overrides=None,
               out="results", runs_dir=RUNS_DIR, reuse=False,
-              figures=True, formats=("png", "pdf"), progress=True, argv=None) -> dict:
-    """Run the whole reproduction; returns the results dict written to metrics.json."""
-    import jax
-
-    import sags_brax
-    from sags_brax.checkpoint import atomic_write
-    from sags_brax.config import Config
-
+              figures=True, formats=("png", "pdf"), progress=True, argv=None,
+              command: str | None = None) -> dict:
+    """Run the whole reproduction; returns the results dict written to metrics.json.
+    ``argv``: the command's arguments after ``reproduce``; ``command``: its whole command
+    line (default ``sags-brax reproduce`` and ``argv``; None for neither: a call from
+    Python), kept in ``res["provenance"]`` with the commit, date, cores, devices and
+    eval seeds."""
     clock = _Clock()
+    if command is None and argv is not None:
+        command = shlex.join(["sags-brax", "reproduce", *argv])
+    prov = provenance(command)  # the commit and date the runs start from
     fields = report_fields(env, iterations, overrides)
     base = Config.for_env(env, **{k: v for k, v in fields.items() if k != "env"})
     fig_dir = os.path.join(out, "figures")
@@ -232,7 +229,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
            "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                        "python": platform.python_version(), "jax": jax.__version__,
                        "devices": [str(d) for d in jax.devices()]},
-           "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+           "started": time.strftime("%Y-%m-%d %H:%M:%S"), "provenance": prov}
     total = len(seeds) * len(skills)
     done = 0
     clock.log(f"{total} runs: skills {list(skills)} x seeds {list(seeds)}, "
@@ -250,7 +247,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
             else:
                 clock.log(f"n={n} seed {seed}: training {cfg.iterations} iterations "
                           f"-> {run_dir}")
-                agent = sags_brax.train(cfg, run_dir, force=True, progress=progress)
+                agent = train(cfg, run_dir, force=True, progress=progress)
             t_train = time.time() - t0
             done += 1
             if not reused and done == 1 and total > 1:
@@ -265,8 +262,6 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
                    "eval": {k: v for k, v in agent.eval.items() if k != "protocol"},
                    "log_q_trend": log_q_trend(agent.metrics), **m}
             if figures:
-                from sags_brax.viz import paper_figures
-
                 first = seed == seeds[0]
                 rec["figures"] = paper_figures(
                     agent, os.path.join(fig_dir, f"seed{seed}"), seed=seed,
@@ -277,8 +272,6 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
                       f"({rec['measure_s']:.0f} s measuring and drawing)")
         res["runs"][str(n)] = runs
         if figures:
-            from sags_brax.viz import figure_name, training_curves
-
             res["figures"][f"training_curves_n{n}"] = training_curves(
                 [r["run_dir"] for r in runs], os.path.join(fig_dir, figure_name(
                     "training_curves", n)), labels=[f"seed {r['seed']}" for r in runs],
@@ -288,6 +281,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
                                                      seeds[0])
         clock.log(f"n={n}: untrained reference measured")
     res["wall_time_s"] = round(time.time() - clock.t0, 1)
+    prov["eval_seeds"] = eval_seeds(res)
     res["claims"] = claims(res)
     os.makedirs(out, exist_ok=True)
     atomic_write(os.path.join(out, "metrics.json"),
@@ -297,18 +291,24 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
     return res
 
 
+def eval_seeds(res: dict) -> dict:
+    """``{"n = 2": [the final eval's seed of each run], ..., "untrained n = 2": [...]}``,
+    as each eval recorded it (training's: ``config.seed + 1000``)."""
+    out = {f"n = {n}": [r["eval"].get("seed") for r in runs]
+           for n, runs in res["runs"].items()}
+    out.update({f"untrained n = {n}": [u["eval"].get("seed")]
+                for n, u in res["untrained"].items()})
+    return out
+
+
 def untrained_agent(cfg):
     """The agent of ``cfg`` as initialised for its seed (what training starts from)."""
-    from sags_brax.agent import untrained
-
     return untrained(cfg)
 
 
 def measure_untrained(cfg, seed: int) -> dict:
     """The eval (seed ``cfg.seed + 1000``, as training's), geometry and sweep of the
     untrained agent of ``cfg``: the chance level of the report."""
-    from sags_brax.evaluation import evaluate
-
     agent = untrained_agent(cfg)
     ev = evaluate(agent, seed=cfg.seed + 1000, chance=False)
     return {"eval": {k: v for k, v in ev.items() if k != "protocol"}, **measure(agent, seed)}

@@ -6,105 +6,72 @@
 - Any registered Brax env by name (``ant``, ``halfcheetah``, ``humanoid``, ...), wrapped
   by ``SuiteEnv`` (``sags_brax.envs.suite``).
 
-Every env carries ``env.spec``, a ``TaskSpec`` (``sags_brax.envs.spec``): what SAGS
-needs from it. ``train_defaults(name)`` are the config fields that depend on the env.
+Every built env carries ``env.spec``, a ``TaskSpec`` (``sags_brax.envs.spec``): what SAGS
+needs from it. Every env name has an entry in ``REGISTRY``, an ``EnvInfo``: what the
+config needs to know before building it (``info(name)``). Adding an env is a module that
+defines the env and its ``EnvInfo``, and one line in ``_OWN`` below.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
-import numpy as np
 from brax import envs as brax_envs
 
-from sags_brax.envs.amoeba import Amoeba
-from sags_brax.envs.spec import EvalProtocol, TaskSpec
+from sags_brax.envs import amoeba, planar, suite
+from sags_brax.envs.arena import ACTION_TABLE
+from sags_brax.envs.spec import EnvInfo, EvalProtocol, StoppingRule, TaskSpec
 from sags_brax.errors import InputError
 
-# (move, turn) for each of the 9 discrete actions: the fixed 3 x 3 table {-1, 0, 1}^2.
-ACTION_TABLE = np.array([[m, t] for m in (-1.0, 0.0, 1.0) for t in (-1.0, 0.0, 1.0)], np.float32)
+_OWN = (amoeba.INFO, planar.INFO)
+for _info in _OWN:
+    brax_envs.register_environment(_info.name, _info.make)
+
+REGISTRY: dict[str, EnvInfo] = {i.name: i for i in _OWN}
+REGISTRY.update({n: suite.info(n) for n in suite.brax_names(tuple(REGISTRY))})
+SUITE_NAMES = tuple(n for n, i in REGISTRY.items() if i.suite)
+ENV_NAMES = tuple(sorted(n for n, i in REGISTRY.items() if not i.suite)) + SUITE_NAMES
 
 
-def _planar(**kwargs):
-    from sags_brax.envs.planar import PlanarBody  # MJX is imported only when asked for
-
-    return PlanarBody(**kwargs)
-
-
-_OWN = {"amoeba": Amoeba, "planar": _planar}
-for _name, _cls in _OWN.items():
-    brax_envs.register_environment(_name, _cls)
-
-from sags_brax.envs.suite import TRAIN_DEFAULTS as SUITE_DEFAULTS  # noqa: E402
-from sags_brax.envs.suite import SuiteEnv, brax_names  # noqa: E402
-
-SUITE_NAMES = brax_names()
-ENV_NAMES = tuple(sorted(_OWN)) + SUITE_NAMES
-
-
-def train_defaults(name: str) -> dict:
-    """The config fields whose defaults depend on env ``name``: its ``spec.train_defaults``
-    (the arena bodies have none: their defaults are ``Config``'s own; every suite env
-    has ``SUITE_DEFAULTS``), read without building the env."""
-    if name in _OWN:
-        return {}
-    if name in SUITE_NAMES:
-        return dict(SUITE_DEFAULTS)
-    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
-
-
-def feature_kinds(name: str) -> tuple[str, ...]:
-    """The encoder features env ``name`` offers (the first is its default)."""
-    if name == "amoeba":
-        return Amoeba.FEATURES
-    if name == "planar":
-        return ("xy", "xy_vel", "obs")
-    if name in SUITE_NAMES:
-        from sags_brax.envs.suite import ONE_D
-
-        return ("x", "x_vel", "obs", "xy") if name in ONE_D else ("xy", "xy_vel", "obs")
-    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
-
-
-def backends(name: str) -> tuple[str, ...]:
-    """The physics backends env ``name`` can run on."""
-    if name == "amoeba":
-        return ("kinematic",)
-    if name == "planar":
-        return ("mjx",)
-    from sags_brax.envs.suite import BACKENDS
-
-    return BACKENDS
+def info(name: str) -> EnvInfo:
+    """The registry's entry for env ``name``; a one-line ``InputError`` for an unknown one."""
+    try:
+        return REGISTRY[name]
+    except (KeyError, TypeError):
+        raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}") from None
 
 
 def make(name: str, **kwargs):
     """Build the env called ``name`` (one of ``ENV_NAMES``) with its options: for all,
     ``features=`` and ``random_start=``; for suite envs also ``backend=``, ``terminate=``
     and the Brax env's own keyword arguments."""
-    if name in _OWN:
-        if kwargs.get("backend") in (None,) + backends(name):
-            kwargs.pop("backend", None)
+    entry = info(name)
+    if not entry.suite:
+        backend = kwargs.pop("backend", None)
+        if backend not in (None, *entry.backends):
+            raise InputError(f"{name} has no backend {backend!r}; allowed: "
+                             f"{', '.join(entry.backends)}")
         try:
-            return _OWN[name](**kwargs)
+            return entry.make(**kwargs)
         except TypeError as e:
             raise InputError(str(e)) from None
-    if name in SUITE_NAMES:
-        return SuiteEnv(name, **kwargs)
-    raise InputError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")
+    return entry.make(**kwargs)
 
 
 def has_action_table(env) -> bool:
-    """Whether ``env`` is acted on through the discrete (move, turn) table."""
-    return isinstance(getattr(env, "spec", None), TaskSpec) and env.spec.name in _OWN \
-        and env.action_size == 2
+    """Whether ``env`` can be acted on through a discrete action table."""
+    entry = REGISTRY.get(getattr(getattr(env, "spec", None), "name", None))
+    return entry is not None and entry.action_table is not None
 
 
 def action_table(env) -> jnp.ndarray:
     """The discrete action table a soft-Q agent acts through for ``env``."""
-    if env.action_size != 2:
-        raise InputError(f"the discrete agent needs a 2-D (move, turn) action, env has "
-                         f"{env.action_size}; use agent=sac")
-    return jnp.asarray(ACTION_TABLE)
+    if not has_action_table(env):
+        tables = ", ".join(n for n, i in REGISTRY.items() if i.action_table is not None)
+        name = getattr(getattr(env, "spec", None), "name", env)
+        raise InputError(f"the discrete agent needs an env with an action table ({tables}), "
+                         f"not {name!r}; use agent=sac")
+    return jnp.asarray(REGISTRY[env.spec.name].action_table)
 
 
-__all__ = ["ENV_NAMES", "EvalProtocol", "SuiteEnv", "TaskSpec", "action_table", "make",
-           "train_defaults"]
+__all__ = ["ACTION_TABLE", "ENV_NAMES", "EnvInfo", "EvalProtocol", "REGISTRY", "StoppingRule",
+           "TaskSpec", "action_table", "has_action_table", "info", "make"]

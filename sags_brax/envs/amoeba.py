@@ -13,36 +13,18 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-from sags_brax.envs.spec import EvalProtocol, RenderSpec, TaskSpec, feature_error
+from sags_brax.envs.arena import (
+    ACTION_TABLE,
+    ARENA,
+    arena_spec,
+    load_mj_model,
+    pose_to_obs,
+    start_pose,
+)
+from sags_brax.envs.spec import EnvInfo, RenderSpec, StoppingRule
 
 MOVE_STEP = 0.02
 TURN_STEP = jnp.pi / 20
-ARENA = 1.0
-BOUNDS = ((-ARENA, -ARENA), (ARENA, ARENA))
-# The eval protocol of DESIGN.md: 50 goals in [-0.9, 0.9]^2, radius 0.05, 400 steps;
-# coverage of the 20 x 20 cells of the arena by 64 random skills' 200-step rollouts.
-ARENA_PROTOCOL = EvalProtocol()
-
-
-def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
-               render: RenderSpec | None = None) -> TaskSpec:
-    """The spec of a body on the [-1, 1]^2 arena (Amoeba, the planar body). Features:
-    ``xy`` (position), ``obs`` (the whole observation ``[x, y, cos th, sin th]``) and, with
-    ``velocity_fn``, ``xy_vel`` (position and velocity; a goal asks for zero velocity)."""
-    kinds = ("xy", "obs") + (("xy_vel",) if velocity_fn is not None else ())
-    pos = lambda s: pose_fn(s)[..., :2]
-    if feature == "xy":
-        feats, names, zero = pos, ("x", "y"), ()
-    elif feature == "obs":
-        feats, names, zero = obs_features, ("x", "y", "cos th", "sin th"), ()
-    elif feature == "xy_vel" and velocity_fn is not None:
-        feats = lambda s: jnp.concatenate([pos(s), velocity_fn(s)], axis=-1)
-        names, zero = ("x", "y", "vx", "vy"), (2, 3)
-    else:
-        raise feature_error(name, feature, kinds)
-    return TaskSpec(name=name, feature=feature, feature_names=names, features=feats,
-                    position_names=("x", "y"), position=pos, goal_dims=(0, 1),
-                    zero_dims=zero, bounds=BOUNDS, protocol=ARENA_PROTOCOL, render=render)
 
 
 def amoeba_dynamics(pose: jax.Array, action: jax.Array) -> jax.Array:
@@ -54,23 +36,6 @@ def amoeba_dynamics(pose: jax.Array, action: jax.Array) -> jax.Array:
     x = jnp.clip(pose[..., 0] + move * MOVE_STEP * jnp.cos(th), -ARENA, ARENA)
     y = jnp.clip(pose[..., 1] + move * MOVE_STEP * jnp.sin(th), -ARENA, ARENA)
     return jnp.stack([x, y, th], axis=-1)
-
-
-def start_pose(rng: jax.Array, random_start: bool) -> jax.Array:
-    """The pose an episode starts from: the origin with heading 0, or (``random_start``)
-    a uniform position in the arena with a uniform heading."""
-    if not random_start:
-        return jnp.zeros(3)
-    k1, k2 = jax.random.split(rng)
-    xy = jax.random.uniform(k1, (2,), minval=-ARENA, maxval=ARENA)
-    th = jax.random.uniform(k2, (1,), minval=-jnp.pi, maxval=jnp.pi)
-    return jnp.concatenate([xy, th])
-
-
-def pose_to_obs(pose: jax.Array) -> jax.Array:
-    """``[x, y, th] -> [x, y, cos th, sin th]``."""
-    th = pose[..., 2]
-    return jnp.stack([pose[..., 0], pose[..., 1], jnp.cos(th), jnp.sin(th)], axis=-1)
 
 
 class Amoeba(Env):
@@ -91,7 +56,7 @@ class Amoeba(Env):
         self.random_start = bool(random_start)
         self.feature = features
         self.spec = arena_spec("amoeba", features, lambda s: s.obs, self.pose,
-                               render=RenderSpec(_planar_model, self.pose, ("top", "angled")))
+                               render=RenderSpec(load_mj_model, self.pose, ("top", "angled")))
 
     def reset(self, rng: jax.Array) -> State:
         return self._state(start_pose(rng, self.random_start),
@@ -134,8 +99,31 @@ class Amoeba(Env):
         return state.pipeline_state
 
 
-def _planar_model():
-    """Amoeba has no physics model of its own: it is filmed through the planar body's."""
-    from sags_brax.envs.planar import load_mj_model
 
-    return load_mj_model()
+
+def schedule(skills: int, method: str) -> dict:
+    """The schedule measured for Amoeba (docs/amoeba.md, "The schedule"): at 8 skills, 50
+    iterations put 8 of 8 training seeds at the bar, evaluated every 5 on other goals (30
+    put 7 of 8); 100 Q updates per iteration put as many of 32 seeds at the bar per
+    iteration as 200, at 0.62 of the time; SAGS checks its stopping rule every 5
+    iterations. Elsewhere ``Config``'s fallbacks (250 iterations, 200 Q updates, no
+    stopping) hold: at 2 skills, 60 iterations put only 6 of 8 seeds at the bar."""
+    if skills != 8:
+        return {}
+    return {"iterations": 50, "q_updates": 100, **({"stop_every": 5} if method == "sags" else {})}
+
+
+# The bar a run should meet on anyone's goals, and the rule checked on validation goals:
+# the bar with a margin on goal steps and coverage, from iteration 30 on. Chosen on 16
+# training seeds (100 to 107, 200 to 207) and confirmed on 8 more: with the bar itself
+# checked from iteration 5, 13 of those 16 seeds met the bar on other goals where they
+# stopped; with this rule, 16 (docs/runs.md, "Stopping when done").
+STOPPING = StoppingRule(
+    bar={"goal_hit": (">=", 0.98), "goal_end": (">=", 0.95), "goal_steps": ("<=", 40.0),
+         "coverage": (">=", 0.75)},
+    rule={"goal_hit": (">=", 0.98), "goal_end": (">=", 0.95), "goal_steps": ("<=", 38.0),
+          "coverage": (">=", 0.78)},
+    first_check=30)
+
+INFO = EnvInfo(name="amoeba", make=Amoeba, features=Amoeba.FEATURES, backends=("kinematic",),
+               schedule=schedule, stopping=STOPPING, action_table=ACTION_TABLE)

@@ -22,36 +22,17 @@ its own reward and cuts episodes by length.
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import mujoco
 from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
-from sags_brax.envs.amoeba import ARENA, arena_spec, start_pose
-from sags_brax.envs.spec import RenderSpec
+from sags_brax.envs.arena import ACTION_TABLE, ARENA, arena_spec, load_mj_model, start_pose
+from sags_brax.envs.spec import EnvInfo, RenderSpec
 
-ASSETS = Path(__file__).resolve().parent.parent.parent / "assets"
-MODEL_PATH = ASSETS / "planar_body.xml"
 N_FRAMES = 5  # physics substeps per control step
 VEL_SCALE = 2.5  # the xy_vel features' velocity, scaled so that full speed (0.4 /s) is 1
-
-
-def model_path() -> Path:
-    """Where ``planar_body.xml`` lives; a clear error if the checkout lacks it."""
-    if not MODEL_PATH.is_file():
-        raise FileNotFoundError(
-            f"the planar body's model {str(MODEL_PATH)!r} is missing: sags_brax looks for "
-            "the repository's assets/ folder beside the package (install it editable, "
-            "`pip install -e .`)")
-    return MODEL_PATH
-
-
-def load_mj_model() -> mujoco.MjModel:
-    """The planar body as a host-side ``mujoco.MjModel`` (the renderer films it)."""
-    return mujoco.MjModel.from_xml_path(str(model_path()))
 
 
 def _wrap(th: jax.Array) -> jax.Array:
@@ -125,3 +106,7 @@ class PlanarBody(PipelineEnv):
         obs = jnp.stack([q[0], q[1], jnp.cos(q[2]), jnp.sin(q[2])]).astype(jnp.float32)
         zero = jnp.zeros((), jnp.float32)
         return prev.replace(pipeline_state=ps, obs=obs, reward=zero, done=zero)
+
+
+INFO = EnvInfo(name="planar", make=PlanarBody, features=PlanarBody.FEATURES,
+               backends=("mjx",), action_table=ACTION_TABLE)

@@ -17,15 +17,16 @@ indexes an observation to find a position or assumes an arena.
 - ``bounds``: the arena box ``(lo, hi)`` of the position plane, or ``None`` (unbounded).
 - ``protocol``: the eval defaults that follow from the bounds and scale (goal
   distribution, arrival radius, planning budget, coverage cell size, rollout lengths).
-- ``train_defaults``: the ``Config`` fields whose defaults differ for this env (the
-  suite's SAC-sized networks, batch of episodes and schedule; empty for the arena bodies,
-  whose defaults are ``Config``'s own). ``Config.for_env(name)`` applies them, through
-  ``sags_brax.envs.train_defaults(name)``, which reads the same declaration without
-  building the env.
 - ``render``: what filming needs (the MuJoCo model, ``qpos`` of a state, cameras).
 - ``start_names``: what ``env.reset_at(rng, start)`` takes (x, y, heading for the arena
   bodies; the position for suite envs); a start of only the position entries is padded
   with zeros.
+
+Beside the spec of a built env, each env name has an ``EnvInfo``: what the config and the
+trainer need to know before the env is built (building an MJX env takes seconds): its
+constructor, the features and backends it offers, its training defaults and measured
+schedule, its stopping rule and the discrete agent's action table. ``sags_brax.envs``
+keeps them in its registry: adding an env is one module and one registry entry.
 """
 
 from __future__ import annotations
@@ -105,8 +106,6 @@ class TaskSpec:
     zero_dims: tuple[int, ...] = ()
     bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     protocol: EvalProtocol = EvalProtocol()
-    train_defaults: Mapping[str, Any] = dataclasses.field(
-        default_factory=lambda: MappingProxyType({}))
     render: RenderSpec | None = None
     start_names: tuple[str, ...] = ("x", "y", "heading")
 
@@ -220,6 +219,58 @@ class TaskSpec:
         lo, hi = (np.asarray(b, np.float64) for b in self.bounds)
         total = int(np.prod(np.maximum(np.round((hi - lo) / self.protocol.cell), 1)))
         return {"coverage": k / total, "coverage_cells": k}
+
+
+Rule = Mapping[str, tuple[str, float]]
+
+
+@dataclass(frozen=True)
+class StoppingRule:
+    """Stopping a run when it is done (``Config.stop_every``; ``sags_brax.stopping``).
+
+    Every ``stop_every`` iterations from ``first_check`` on, the agent is evaluated on
+    validation goals (eval seed ``config.seed + VALIDATION_OFFSET``) and the run stops
+    once ``rule`` holds: the env's quality ``bar`` (what a run should meet on anyone's
+    goals) with a margin, since 50 goals and 64 skills are a noisy sample. Each entry is
+    ``metric: (">=" or "<=", value)``."""
+
+    bar: Rule
+    rule: Rule
+    first_check: int = 0
+
+
+def _no_schedule(skills: int, method: str) -> dict:
+    return {}
+
+
+@dataclass(frozen=True, eq=False)
+class EnvInfo:
+    """What the package knows of env ``name`` before building it (the registry's entry).
+
+    - ``make(**options) -> Env``: builds it (``features=``, ``random_start=`` and, for the
+      suite, ``backend=``, ``terminate=``);
+    - ``features``: the encoder features it offers, the first its default;
+    - ``backends``: the physics backends it runs on;
+    - ``train_defaults``: the config fields ``Config.for_env`` sets for it;
+    - ``schedule(skills, method) -> dict``: what unset ``iterations``, ``q_updates`` and
+      ``stop_every`` resolve to where they were measured for this env (else ``Config``'s
+      fallbacks);
+    - ``stopping``: its ``StoppingRule`` (``None``: no stopping when done);
+    - ``action_table``: ``[K, action_size]`` actions of the discrete soft-Q agent
+      (``None``: continuous agents only);
+    - ``suite``: one of Brax's own envs (``sags_brax.envs.suite``).
+    """
+
+    name: str
+    make: Callable[..., Any]
+    features: tuple[str, ...]
+    backends: tuple[str, ...]
+    train_defaults: Mapping[str, Any] = dataclasses.field(
+        default_factory=lambda: MappingProxyType({}))
+    schedule: Callable[[int, str], dict] = _no_schedule
+    stopping: StoppingRule | None = None
+    action_table: np.ndarray | None = None
+    suite: bool = False
 
 
 def feature_error(env: str, name, allowed) -> InputError:

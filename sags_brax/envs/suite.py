@@ -1,11 +1,14 @@
 """Brax's locomotion suite (ant, halfcheetah, humanoid, ... any registered Brax env) for SAGS.
 
-``SuiteEnv`` wraps a Brax env and declares its ``TaskSpec``: the encoder sees the torso's
-x, y from the physics state by default (``pipeline_state.q[:2]``: the x-y prior of DADS;
-Brax's observations exclude the current position), x alone for halfcheetah. Early
-termination is off by default (skills need whole episodes, as in METRA and DADS); with
-``terminate=True`` a terminated episode stays in its last state (reward 0 after, SAGS's
-reward for no latent step). Brax's task reward is ignored: SAGS brings its own.
+``SuiteEnv`` wraps a Brax env, gives the ant and the humanoid floor contacts for their
+torso and limbs (``sags_brax.envs.ground``: Brax's models collide by their feet only, so a
+body that falls over sinks through the floor), and declares its ``TaskSpec``: the
+encoder sees the torso's x, y from the physics state by default
+(``pipeline_state.q[:2]``: the x-y prior of DADS; Brax's observations exclude the current
+position), x alone for halfcheetah. Early termination is off by default (skills need
+whole episodes, as in METRA and DADS); with ``terminate=True`` a terminated episode stays
+in its last state (reward 0 after, SAGS's reward for no latent step). Brax's task reward
+is ignored: SAGS brings its own.
 
 A physics blow-up (NaN or huge values) is flagged in ``state.info["bad"]`` and the state
 frozen, so that the trainer can drop the episode and count it (``sags_brax.train``).
@@ -22,7 +25,8 @@ import jax.numpy as jnp
 from brax import envs as brax_envs
 from brax.envs.base import Env, State
 
-from sags_brax.envs.spec import EvalProtocol, RenderSpec, TaskSpec, feature_error
+from sags_brax.envs.ground import FLOOR_GEOMS, solid_ground
+from sags_brax.envs.spec import EnvInfo, EvalProtocol, RenderSpec, TaskSpec, feature_error
 from sags_brax.errors import InputError
 
 # Backends Brax offers; the default per env is the fastest measured on a 2-core CPU
@@ -67,8 +71,21 @@ TRAIN_DEFAULTS = MappingProxyType(dict(
     weight_decay=0.0))
 
 
-def brax_names() -> tuple[str, ...]:
-    return tuple(sorted(n for n in brax_envs._envs if n not in ("amoeba", "planar", "fast")))
+def brax_names(own=("amoeba", "planar")) -> tuple[str, ...]:
+    """Brax's registered envs but ``own`` (ours, registered with Brax too) and ``fast``
+    (Brax's test env)."""
+    return tuple(sorted(n for n in brax_envs._envs if n not in (*own, "fast")))
+
+
+def features_of(name: str) -> tuple[str, ...]:
+    """The encoder features suite env ``name`` offers, the first its default."""
+    return ("x", "x_vel", "obs", "xy") if name in ONE_D else ("xy", "xy_vel", "obs")
+
+
+def info(name: str) -> EnvInfo:
+    """The registry's entry for Brax env ``name``."""
+    return EnvInfo(name=name, make=lambda **kw: SuiteEnv(name, **kw), features=features_of(name),
+                   backends=BACKENDS, train_defaults=TRAIN_DEFAULTS, suite=True)
 
 
 class SuiteEnv(Env):
@@ -87,7 +104,7 @@ class SuiteEnv(Env):
     def __init__(self, name: str, features: str | None = None, backend: str | None = None,
                  random_start: bool = True, terminate: bool = False, **kwargs):
         if name not in brax_envs._envs:
-            raise InputError(f"unknown env {name!r}; allowed: {', '.join(env_names())}")
+            raise InputError(f"unknown env {name!r}; allowed: {', '.join(brax_names())}")
         backend = backend or DEFAULT_BACKEND.get(name, "mjx")
         if backend not in BACKENDS:
             raise InputError(f"unknown backend {backend!r} for {name}; allowed: "
@@ -110,6 +127,8 @@ class SuiteEnv(Env):
             except (KeyError, ValueError, NotImplementedError) as e:
                 raise InputError(f"env {name!r} has no backend {backend!r} ({e}); "
                                  f"allowed: {', '.join(BACKENDS)}") from None
+        if name in FLOOR_GEOMS:  # Brax's model collides by its feet only
+            solid_ground(self._env, name)
         self.name, self.backend_name = name, backend
         self._obs_size: int | None = None
         self.random_start, self.terminate = bool(random_start), bool(terminate)
@@ -137,7 +156,6 @@ class SuiteEnv(Env):
             position_names=pos_names, position=pos,
             goal_dims=None if feature == "obs" else tuple(range(p)), zero_dims=zero,
             bounds=None, protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
-            train_defaults=TRAIN_DEFAULTS,
             render=RenderSpec(lambda: self._env.sys.mj_model,
                               lambda s: s.pipeline_state.q, ("track", "side"), track=True),
             start_names=pos_names)
@@ -201,9 +219,3 @@ class SuiteEnv(Env):
 
 def _finite(x) -> jax.Array:
     return jnp.all(jnp.isfinite(x) & (jnp.abs(x) < BLOW_UP))
-
-
-def env_names() -> tuple[str, ...]:
-    from sags_brax.envs import ENV_NAMES
-
-    return ENV_NAMES

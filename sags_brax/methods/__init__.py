@@ -29,11 +29,13 @@ depend on it (``Config`` resolves an unset ``reward_scale`` / ``encoder_lr`` fro
 
 from __future__ import annotations
 
+from sags_brax.methods import diayn, metra, sags
+
 METHODS = ("sags", "diayn", "metra")
 
 # reward_scale: SAGS's reward is ~0.01 per step before its scale (mean |r| about 1 after);
 # DIAYN's and METRA's are used unscaled, as in their papers. encoder_lr: SAGS's tuned rate
-# (docs/amoeba_experiments.md); DIAYN's discriminator at 3e-4 and METRA's phi at 1e-4, their
+# (docs/amoeba.md); DIAYN's discriminator at 3e-4 and METRA's phi at 1e-4, their
 # papers' learning rates.
 METHOD_DEFAULTS = {
     "sags": {"reward_scale": 100.0, "encoder_lr": 3e-6},
@@ -44,8 +46,6 @@ METHOD_DEFAULTS = {
 
 def make_method(config):
     """The method of ``config.method``."""
-    from sags_brax.methods import diayn, metra, sags
-
     cls = {"sags": sags.SAGS, "diayn": diayn.DIAYN, "metra": metra.METRA}[config.method]
     return cls(config)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from sags_brax.networks import MLP
@@ -31,7 +32,5 @@ class Method:
     def basis_skills(self, n: int):
         """A finite set of skills ``[k, n]``: ``+e_i`` then ``-e_i`` for each dimension (one
         per latent direction: the skill-path figure); DIAYN's are all of its skills."""
-        import numpy as np
-
         eye = np.eye(n, dtype=np.float32)
         return np.concatenate([eye, -eye])

@@ -15,6 +15,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sags_brax.methods.base import Method
 
@@ -49,8 +50,6 @@ class DIAYN(Method):
         return self.log_q(out_t, a) + math.log(self.n)
 
     def basis_skills(self, n: int):
-        import numpy as np
-
         return np.eye(n, dtype=np.float32)
 
     def plan(self, target, now, rule: str):

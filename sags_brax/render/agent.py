@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import math
 
+import jax
 import numpy as np
 
+from sags_brax.planning import ATTENTION_RULES
 from sags_brax.render.clips import (
     Clip,
     as_items,
@@ -24,6 +26,7 @@ from sags_brax.render.common import (
 )
 from sags_brax.render.frames import grid
 from sags_brax.render.gl import gl_backend
+from sags_brax.render.scene import on_floor
 from sags_brax.render.video import check_suffix, film_clips
 
 
@@ -38,8 +41,6 @@ def check_request(agent, skills=None, random: int = 0, goal=None, waypoints=None
     routes, radius)`` (lists of arrays; the radius resolved to the spec's by default), or a
     one-line ``RenderError``. Goals and waypoints are points of ``agent.spec``'s position
     plane (``x, y``; ``x`` for halfcheetah), inside its arena if it has one."""
-    from sags_brax.planning import ATTENTION_RULES
-
     spec = agent.spec
     if spec.render is None:
         raise RenderError(f"{spec.name} cannot be filmed: its spec has no render")
@@ -88,8 +89,6 @@ def plan_clips(agent, skills=None, random: int = 0, goal=None, waypoints=None,
     ``stop_at_arrival`` a planned clip ends half a second after reaching its last target.
     ``radius`` defaults to the spec's arrival radius.
     """
-    import jax
-
     ws, goals, routes, radius = check_request(agent, skills, random, goal, waypoints, steps,
                                               alpha, start, radius, rule)
     key = jax.random.PRNGKey(seed)
@@ -119,8 +118,6 @@ def plan_clips(agent, skills=None, random: int = 0, goal=None, waypoints=None,
 
 
 def _clip(rec: dict, targets, radius: float) -> Clip:
-    from sags_brax.render.scene import on_floor
-
     q = np.asarray(rec["qpos"], np.float64)
     return Clip(q, on_floor(np.asarray(rec["pos"], np.float64).reshape(len(q), -1)),
                 None if targets is None else on_floor(targets), radius)

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from sags_brax.errors import InputError
-from sags_brax.render.common import RenderError
+from sags_brax.render.common import RenderError, resolve
 from sags_brax.render.scene import on_floor
 
 
@@ -54,8 +54,6 @@ def check_points(points, what: str, spec=None) -> np.ndarray:
     """``[k, P]`` finite points of ``spec``'s position plane inside its bounds (default the
     planar body's arena), else a one-line ``RenderError``."""
     if spec is None:
-        from sags_brax.render.common import resolve
-
         spec, _ = resolve("planar")
     try:
         return spec.check_points(points, what).astype(np.float64)

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from sags_brax.envs import make
+from sags_brax.envs.spec import TaskSpec
 from sags_brax.errors import InputError
 
 LAYOUTS = ("tile", "sequence")
@@ -36,8 +38,6 @@ def check_layout(layout: str) -> None:
 
 @functools.lru_cache(maxsize=8)
 def _made(name: str):
-    from sags_brax.envs import make
-
     try:
         return make(name)
     except InputError as e:
@@ -48,8 +48,6 @@ def resolve(env):
     """``(spec, env or None)`` of what to film: an env name (``sags_brax.make(name)``,
     built once per process), a ``TaskSpec``, or an env (anything with ``.spec``). A spec
     without ``render`` is a ``RenderError``."""
-    from sags_brax.envs.spec import TaskSpec
-
     if isinstance(env, str):
         obj = _made(env)
         spec = obj.spec

@@ -18,7 +18,7 @@ import math
 import mujoco
 import numpy as np
 
-from sags_brax.render.common import RenderError, allowed_cameras
+from sags_brax.render.common import RenderError, allowed_cameras, resolve
 
 GOAL_RGBA = (0.95, 0.05, 0.05, 1.0)
 REACHED_RGBA = (0.1, 0.8, 0.1, 1.0)
@@ -112,8 +112,6 @@ def world_to_pixel(xy, camera: str = "top", width: int = 320, height: int = 240,
     appears through ``camera`` of ``env`` (a name, spec or env), the body at ``qpos``
     (default the model's ``qpos0``; a tracking camera follows it). ``xy`` of a 1-D
     position plane is ``x`` (y = 0)."""
-    from sags_brax.render.common import resolve
-
     spec, _ = resolve(env)
     model = spec.render.model()
     view = View(model, spec, camera)

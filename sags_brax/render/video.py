@@ -29,7 +29,7 @@ def check_suffix(out_path) -> str:
 def write_video(out_path, frames, fps: float) -> tuple[Path, int, float]:
     """Write ``frames`` (an iterable of uint8 ``[H, W, 3]``) to ``out_path`` atomically.
     Returns ``(path, frames written, seconds spent encoding)``."""
-    import imageio_ffmpeg
+    import imageio_ffmpeg  # heavy (ffmpeg), loaded to write a video
     import mediapy
 
     out = Path(out_path)

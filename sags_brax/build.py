@@ -1,0 +1,40 @@
+"""What a config names, built: its env and its networks (the learner and the method)."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+
+from sags_brax import envs
+from sags_brax.agents import make_learner
+from sags_brax.config import Config
+from sags_brax.methods import make_method
+
+
+class Networks(NamedTuple):
+    learner: Any
+    method: Any  # sags_brax.methods: the skill prior, the encoder and its objective
+
+
+def make_env(config: Config):
+    """The env of ``config`` with its options (features, starts, backend, termination)."""
+    kw = dict(random_start=config.random_start)
+    if config.encoder_features is not None:
+        kw["features"] = config.encoder_features
+    if envs.info(config.env).suite:
+        kw.update(backend=config.backend, terminate=config.terminate)
+    return envs.make(config.env, **kw)
+
+
+def make_networks(config: Config, env) -> Networks:
+    return Networks(learner=make_learner(config, env),
+                    method=make_method(config))
+
+
+def init_networks(nets: Networks, spec, key: jax.Array, hp=None):
+    """``(learner state, encoder params, rest of the key)``: the networks as initialised
+    from ``key`` (``TrainState`` init; the eval's untrained row)."""
+    kq, ke, key = jax.random.split(key, 3)
+    enc_params = nets.method.init(ke, spec.feature_size)
+    return nets.learner.init(kq, hp), enc_params, key
