@@ -154,15 +154,17 @@ def _tensorboard(run: RunDir | None):
 
 
 def checkpoints(step: Iteration) -> None:
-    """Each writing member's checkpoint every ``checkpoint_every`` iterations, at its last
-    iteration and where it stopped."""
+    """Each member's checkpoint every ``checkpoint_every`` iterations, at its last
+    iteration and where it stopped: gathered on every process (a state split over
+    processes), written by the one that writes."""
     for k in step.metrics:
         mem = step.members[k]
         cfg = mem.config
-        if mem.run is not None and (step.it % cfg.checkpoint_every == 0 or step.it ==
-                                    cfg.iterations or mem.stopped_at == step.it):
+        if step.it % cfg.checkpoint_every == 0 or step.it == cfg.iterations or \
+                mem.stopped_at == step.it:
             state = step.programs.host_member(step.state, k)
-            mem.run.save_checkpoint(step.it, state, cfg.keep_checkpoints)
+            if mem.run is not None:
+                mem.run.save_checkpoint(step.it, state, cfg.keep_checkpoints)
 
 
 class ProgressBar:
@@ -229,9 +231,11 @@ class EvalWarmUp:
             self.thread = None
 
 
-def default_hooks(members: list[Member], start: int, progress: bool) -> list:
-    """The run's hooks, in order: guard, validation, log, checkpoints, progress."""
-    hooks = [guard, validation, MetricsLog(members), checkpoints]
+def default_hooks(members: list[Member], start: int, progress: bool,
+                  checks: bool = True) -> list:
+    """The run's hooks, in order: guard, validation (with ``checks``), log, checkpoints,
+    progress."""
+    hooks = [guard, *([validation] if checks else []), MetricsLog(members), checkpoints]
     if progress:
         hooks.append(ProgressBar(members, start))
     return hooks

@@ -83,7 +83,7 @@ class RunDir:
             raise RunDirError(f"run directory {path!r} does not exist")
         run = cls(path)
         if not os.path.isfile(run.config_path):
-            raise RunDirError(f"{path!r} is not a sags_brax run directory (no config.json)")
+            raise RunDirError(f"{path!r} is not a sags_brax run: it has no config.json")
         return run
 
     # -- the config --

@@ -12,6 +12,8 @@ import os
 import sys
 import time
 
+import jax
+
 from sags_brax import parallel, stopping
 from sags_brax.agent import Agent
 from sags_brax.config import Config
@@ -49,8 +51,9 @@ def train(config: Config | None, out: str | None = None, *, resume: bool = False
         config = config.replace(iterations=iterations)
     parallel.check_devices(devices, config)  # before anything is written
     run = None
-    if out is not None and parallel.is_main_process():
-        run = RunDir(out) if resume else RunDir.create(out, config, force)
+    if out is not None:  # process 0 writes it; the others only read it on resume
+        run = RunDir.create(out, config, force) if parallel.is_main_process() and \
+            not resume else RunDir(out)
     return train_members([config], [run], resume=resume, progress=progress,
                          evaluate_at_end=evaluate_at_end, eval_seed=eval_seed,
                          devices=devices)[0]
@@ -92,6 +95,8 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
     writes, evaluates and shows progress.
     """
     main = parallel.is_main_process()
+    # one process checks the stopping rule: a multi-process run goes to its iterations
+    checks = jax.process_count() == 1 and configs[0].stop_every > 0
     members = [Member(c, r if main else None, n) for c, r, n in
                zip(configs, runs, names or [None] * len(configs), strict=True)]
     programs = run_programs(configs, devices)
@@ -101,9 +106,9 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
     initial = [programs.params(state, k) for k in range(len(members))]
     start = 0
     if resume:
-        state, start = _resume(programs, state, members[0], runs[0])
-    hooks = default_hooks(members, start, progress and main)
-    if main and members[0].going and configs[0].stop_every:  # the checks need the eval's
+        state, start = _resume(programs, state, members[0], runs[0], checks)
+    hooks = default_hooks(members, start, progress and main, checks)
+    if checks and members[0].going:  # the checks need the eval's kernels
         hooks.insert(0, EvalWarmUp(Agent(configs[0], *initial[0], programs.env)))
     programs, state = run_loop(programs, state, members, start, hooks)
     if progress and main:
@@ -120,8 +125,8 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
                 agents[k].eval = _final_eval(agents[k], mem, initial[k], eval_seed, start)
                 if mem.run is not None:
                     mem.run.write_eval(agents[k].eval)
+    bad = int(parallel.to_host(programs.member(state, 0).bad_episodes))  # every process
     if progress and main and len(members) == 1:
-        bad = int(parallel.to_host(programs.member(state, 0).bad_episodes))
         _print_summary(agents[0], members[0], start, bad)
     return agents
 
@@ -155,7 +160,7 @@ def run_loop(programs: RunPrograms, state, members: list[Member], start: int, ho
     return programs, state
 
 
-def _resume(programs: RunPrograms, state, mem: Member, run: RunDir):
+def _resume(programs: RunPrograms, state, mem: Member, run: RunDir, checks: bool):
     """A plain run's state at its last checkpoint, and that iteration; its log cut back
     to there. Where that iteration is one of the stopping rule's checks and the rule holds
     there, the member has stopped, as the run it continues had."""
@@ -169,7 +174,7 @@ def _resume(programs: RunPrograms, state, mem: Member, run: RunDir):
         [r for r in run.metrics() if r.get("iteration", 0) <= start]
     mem.wall_before = mem.log[-1]["wall_time"] if mem.log else 0.0
     cfg = mem.config
-    if start and start < cfg.iterations and stopping.checks_at(cfg, start):
+    if checks and start and start < cfg.iterations and stopping.checks_at(cfg, start):
         if stopping.validate(Agent(cfg, *programs.params(state, 0), programs.env))["passed"]:
             mem.stopped_at = start
     return state, start

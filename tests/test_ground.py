@@ -16,9 +16,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from brax import envs as brax_envs
 
 import sags_brax
 from sags_brax.envs.ground import FLOOR_GEOMS, floor_geoms, solid_ground
+from sags_brax.envs.suite import DEFAULT_BACKEND
 from sags_brax.errors import InputError
 
 UPSIDE_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # half a turn about x: (w, x, y, z)
@@ -56,8 +58,20 @@ def _same(a, b) -> bool:
 
 
 def _brax_env(name, backend=None):
-    kw = {"backend": backend} if backend else {}
-    return sags_brax.make(name, random_start=False, **kw)._env
+    """Brax's own env, as the suite builds it (no termination, no reset noise) but
+    without the fix the suite applies."""
+    return brax_envs.get_environment(name, backend=backend or DEFAULT_BACKEND[name],
+                                     terminate_when_unhealthy=False, reset_noise_scale=0.0)
+
+
+@pytest.mark.parametrize("name", sorted(FLOOR_GEOMS))
+def test_the_suite_stands_on_solid_ground_by_default(name):
+    """``sags_brax.make`` gives the body's torso and limbs floor contact; Brax's has the
+    feet alone."""
+    mj = sags_brax.make(name)._env.sys.mj_model
+    ids = [mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, g) for g in floor_geoms(name)]
+    assert np.all(mj.geom_contype[ids] == 1)
+    assert np.all(_brax_env(name).sys.mj_model.geom_contype[ids] == 0)
 
 
 @pytest.mark.parametrize("name,backend", [
@@ -145,9 +159,9 @@ def _lowest(mj, d) -> np.ndarray:
 def _drop_mjx(name: str, fix: bool) -> np.ndarray:
     """The torso height of the env dropped upside down, through ``SuiteEnv.step`` with
     random actions: one compiled program (reset, flip, pipeline_init, scan of steps)."""
-    env = sags_brax.make(name, random_start=False)
-    if fix:
-        solid_ground(env._env, name)
+    env = sags_brax.make(name, random_start=False)  # the fix applied
+    if not fix:
+        env._env = _brax_env(name, "mjx")
     height = DROP[name][0]
 
     @jax.jit
