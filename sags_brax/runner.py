@@ -125,9 +125,10 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
                 agents[k].eval = _final_eval(agents[k], mem, initial[k], eval_seed, start)
                 if mem.run is not None:
                     mem.run.write_eval(agents[k].eval)
-    bad = int(parallel.to_host(programs.member(state, 0).bad_episodes))  # every process
-    if progress and main and len(members) == 1:
-        _print_summary(agents[0], members[0], start, bad)
+    if len(members) == 1:  # its count gathered on every process, printed by one
+        bad = int(parallel.to_host(state.bad_episodes))
+        if progress and main:
+            _print_summary(agents[0], members[0], start, bad)
     return agents
 
 
