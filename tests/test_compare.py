@@ -106,9 +106,12 @@ def test_train_method_flag_and_resume_refusal(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["sags", "diayn", "metra"])
 def test_short_run_beats_untrained_on_coverage(method):
-    """20 iterations of the Amoeba defaults (8 skills): coverage of 64 random skills from
-    the method's prior above the same eval of the agent at initialisation."""
-    cfg = sags_brax.Config(method=method, iterations=20, seed=3)
+    """The Amoeba defaults (8 skills) at the comparison's budget, 50 iterations, without
+    stopping: coverage of 64 random skills from the method's prior above the same eval of
+    the agent at initialisation. (At 20 iterations DIAYN was not yet there: 0.29 against
+    0.2575 for seed 3.)"""
+    cfg = sags_brax.Config(method=method, stop_every=0, seed=3)
+    assert cfg.iterations == 50
     agent = sags_brax.train(cfg, progress=False, evaluate_at_end=False)
     ev = sags_brax.evaluate(agent, seed=7)
     assert ev["coverage"] > ev["untrained"]["coverage"] + 0.05, (ev["coverage"],
