@@ -37,9 +37,9 @@ def train(config: Config | None, out: str | None = None, *, resume: bool = False
     the run in ``out`` from its last checkpoint with the config saved there, and ends where
     the uninterrupted run would have ended. With ``resume``, ``iterations`` (if given)
     replaces the saved iteration count, which extends the run (or shortens one not yet
-    that far); it must be at least the iterations already done, and the new count is
-    written to ``out/config.json``. Without ``resume``, it overrides
-    ``config.iterations``.
+    that far; a run its stopping rule stopped stays stopped); it must be at least the
+    iterations already done, and the new count is written to ``out/config.json``.
+    Without ``resume``, it overrides ``config.iterations``.
     """
     if resume:
         if out is None:
