@@ -179,13 +179,6 @@ class RunDir:
     def write_eval(self, ev: dict, path: str | None = None) -> None:
         write_json(path or self.eval_path, ev)
 
-    def eval(self) -> dict | None:
-        """The final eval, or None before it is written."""
-        if not os.path.isfile(self.eval_path):
-            return None
-        with open(self.eval_path) as fh:
-            return json.load(fh)
-
 
 def _read(path: str) -> bytes:
     try:
