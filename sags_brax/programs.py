@@ -91,17 +91,17 @@ class RunPrograms:
         """Member ``k``'s part of a state or metrics of this program."""
         return jax.tree.map(lambda x: x[self.slots[k]], tree) if self.sweep else tree
 
-    def host_member(self, state, k: int):
-        """Member ``k``'s part of a state as host arrays (a checkpoint's); a state split
-        over processes is gathered first."""
+    def host_member(self, tree, k: int):
+        """Member ``k``'s part of a state (or any tree of this program) as host arrays: on
+        one device only its part is copied; a tree split over processes is gathered
+        first."""
         if self.mesh is None:
-            return parallel.to_host(self.member(state, k))
-        return self.member(parallel.to_host(state), k)
+            return parallel.to_host(self.member(tree, k))
+        return self.member(parallel.to_host(tree), k)
 
     def params(self, state, k: int):
         """Member ``k``'s ``(policy_params, enc_params)`` as host arrays."""
-        both = (self.learner.policy_params(state.agent), state.enc_params)
-        return self.member(parallel.to_host(both), k)
+        return self.host_member((self.learner.policy_params(state.agent), state.enc_params), k)
 
     def narrow(self, state, going: list[int]):
         """Once the members still ``going`` fit one a device, the program of those alone
