@@ -35,14 +35,16 @@ def _starts(agent, start, batch: int) -> np.ndarray | jax.Array:
     s = np.asarray(start, np.float32)
     if s.ndim == 1:
         s = np.broadcast_to(s, (batch, s.shape[0]))
-    if s.ndim == 2 and s.shape[-1] == spec.position_size < size:
+    if s.ndim == 2 and s.shape[-1] == spec.position_size < size \
+            and spec.start_names[:spec.position_size] == spec.position_names:
         s = np.concatenate([s, np.zeros((batch, size - s.shape[-1]), np.float32)], axis=-1)
     if s.shape != (batch, size):
         raise InputError(f"start must be {','.join(spec.start_names)} (or one per rollout), "
                          f"got shape {s.shape}")
     if not np.all(np.isfinite(s)):
         raise InputError(f"start must be finite numbers, got {s.tolist()}")
-    spec.check_points(s[:, :spec.position_size], "start")
+    if spec.start_names[:spec.position_size] == spec.position_names:  # a start in the plane
+        spec.check_points(s[:, :spec.position_size], "start")
     return jnp.asarray(s)
 
 
@@ -117,8 +119,9 @@ def latent_field(agent, grid: int = 41, lim: float | None = None):
         raise InputError(f"a latent field is drawn over a 2-D position; {spec.name} with "
                          f"features {spec.feature!r} has none")
     xy = _grid(int(grid), extent(spec) if lim is None else float(lim))
+    unit = spec.feature_unit  # features hold the position in this unit (reacher: its reach)
     lat, jac = eval_kernels(agent).field(agent.policy_params, agent.enc_params,
-                                    jnp.asarray(xy.reshape(-1, 2)))
+                                         jnp.asarray(xy.reshape(-1, 2) / unit))
     g = int(grid)
-    lat, jac = np.asarray(lat), np.asarray(jac)
+    lat, jac = np.asarray(lat), np.asarray(jac) / unit
     return xy, lat.reshape(g, g, -1), jac.reshape(g, g, lat.shape[-1], 2)

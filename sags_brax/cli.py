@@ -45,7 +45,7 @@ VALUE_FLAGS = ("--goal", "--waypoints", "--skill", "--start")
 # train flags that choose the config: a resumed run keeps the config saved in its directory
 CONFIG_FLAGS = (("set", "--set"), ("config", "--config"), ("env", "--env"),
                 ("method", "--method"), ("skills", "--skills"), ("seed", "--seed"),
-                ("seeds", "--seeds"), ("grid", "--grid"))
+                ("seeds", "--seeds"), ("grid", "--grid"), ("preset", "--preset"))
 
 
 def _config_epilog() -> str:
@@ -75,6 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--iterations", type=int, help="training iterations")
     t.add_argument("--out", help="run directory to write (default runs/<env>-n<skills>-s<seed>)")
     t.add_argument("--config", help="JSON file of config fields")
+    t.add_argument("--preset", help="the env's config for other hardware, over its "
+                   "defaults and under --config and --set: gpu (Brax's suite; "
+                   "sags_brax.envs.EnvInfo.presets)")
+    t.add_argument("--max-minutes", type=float, metavar="M", help="stop training after M "
+                   "minutes (a wall-time budget; the iterations stay the ceiling)")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config field (repeatable)")
     t.add_argument("--resume", metavar="RUN", help="continue the run in RUN from its last "
@@ -159,7 +164,7 @@ def cmd_train(args) -> int:
                                  "change, to extend it)")
         agent = train(None, args.resume, resume=True, progress=not args.quiet,
                       evaluate_at_end=not args.no_eval, iterations=args.iterations,
-                      devices=args.devices)
+                      devices=args.devices, max_seconds=_max_seconds(args))
         _print_eval(agent.eval)
         return 0
     fields = load_json(args.config) if args.config else {}
@@ -171,17 +176,29 @@ def cmd_train(args) -> int:
     for k in ("env", "method", "skills", "seed", "iterations"):
         if getattr(args, k) is not None:
             fields[k] = getattr(args, k)
-    config = Config.for_env(fields.pop("env", "amoeba"), **fields)
+    config = Config.for_env(fields.pop("env", "amoeba"), preset=args.preset, **fields)
+    max_seconds = _max_seconds(args)
     if args.seeds is not None or args.grid:
+        if args.max_minutes is not None:
+            raise UsageError("--max-minutes is for one run, not with --seeds or --grid")
         return _train_sweep(args, config)
     out = args.out or os.path.join("runs", f"{_run_stem(config)}-s{config.seed}")
     agent = train(config, out, force=args.force, progress=not args.quiet,
-                  evaluate_at_end=not args.no_eval, devices=args.devices)
+                  evaluate_at_end=not args.no_eval, devices=args.devices,
+                  max_seconds=max_seconds)
     if args.process_id:
         return 0  # process 0 writes and reports
     print(f"run written to {out}", file=sys.stderr)
     _print_eval(agent.eval)
     return 0
+
+
+def _max_seconds(args) -> float | None:
+    if args.max_minutes is None:
+        return None
+    if not 0 < args.max_minutes < float("inf"):
+        raise UsageError(f"--max-minutes must be a positive number, got {args.max_minutes:g}")
+    return 60.0 * args.max_minutes
 
 
 def _train_sweep(args, config) -> int:

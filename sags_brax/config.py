@@ -93,8 +93,10 @@ class Config:
     # --- encoder (J_L) ---
     encoder_features: str | None = _f(None, "what the encoder sees: xy = position (x for "
                                       "1-D envs), xy_vel = position and velocity (planar, "
-                                      "suite), obs = whole observation; unset: the env's "
-                                      "default (xy)", kind=str)
+                                      "suite), obs = whole observation, or (Brax's envs) a "
+                                      "body or point <body>[.axes], e.g. torso.xyz, "
+                                      "fingertip; unset: the env's default (xy; reacher: "
+                                      "fingertip)", kind=str)
     lambda_l: float | None = _f(None, "weight of the L2 term on latent steps in J_L; "
                                 "unset (null; --set lambda_l=auto): sqrt(8 / skills), i.e. "
                                 "1 at 8 skills and 2 at 2", lo=0.0, hi=1e6, kind=float)
@@ -153,9 +155,11 @@ class Config:
             having = [n for n, i in envs.REGISTRY.items() if i.stopping is not None]
             raise ConfigError(f"stop_every: env {self.env!r} has no stopping rule; "
                               f"allowed: {', '.join(having)} (or stop_every=0)")
-        if self.encoder_features is not None and self.encoder_features not in info.features:
-            raise ConfigError(f"encoder_features: {self.encoder_features!r} is not a feature "
-                              f"of {self.env}; allowed: {', '.join(info.features)}")
+        if self.encoder_features is not None:
+            try:
+                info.check_feature(self.encoder_features)
+            except InputError as e:
+                raise ConfigError(f"encoder_features: {e}") from None
         if self.backend is not None and self.backend not in info.backends:
             raise ConfigError(f"backend: {self.env} has no backend {self.backend!r}; "
                               f"allowed: {', '.join(info.backends)}")
@@ -210,13 +214,20 @@ class Config:
                                       // self.encoder_batch_size)
 
     @staticmethod
-    def for_env(env: str, **changes) -> Config:
+    def for_env(env: str, preset: str | None = None, **changes) -> Config:
         """The defaults for ``env`` (its ``EnvInfo.train_defaults``: none for the arena
-        bodies, SAC-sized for the suite), then ``changes``."""
+        bodies, SAC-sized for the suite), then its ``preset`` (``EnvInfo.presets``, e.g.
+        ``gpu``), then ``changes``."""
         try:
-            base = dict(envs.info(env).train_defaults)
+            info = envs.info(env)
         except InputError as e:
             raise ConfigError(f"env: {e}") from None
+        base = dict(info.train_defaults)
+        if preset is not None:
+            if preset not in info.presets:
+                raise ConfigError(f"preset: {env} has no preset {preset!r}; allowed: "
+                                  f"{', '.join(info.presets) or 'none'}")
+            base.update(info.presets[preset])
         plain = Config().to_dict()
         for k in ("iterations", "q_updates", "stop_every", *METHOD_DEFAULTS["sags"]):
             plain.pop(k)  # unset: resolved for this env, skills, method

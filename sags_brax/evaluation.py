@@ -143,7 +143,7 @@ def _draw_program(agent, p: EvalProtocol):
     sweep or a test session compile it once."""
     spec, cfg = agent.env.spec, agent.config
     key = (type(agent.method), cfg.skills, cfg.attention, type(spec), spec.can_plan,
-           spec.bounds, spec.position_size, spec.protocol, p)
+           spec.bounds, spec.reach, spec.goal_origin, spec.position_size, spec.protocol, p)
     return eval_draws(key, lambda: _draws(agent.method, spec, p))
 
 
@@ -163,9 +163,10 @@ def _draws(method, spec, p: EvalProtocol):
         d = {"k_plan": k_plan, "k_cov": k_cov, "k_lq": k_lq, "k_tour_run": k_tour_run,
              "w_cov": a * c, "a_lq": a_lq, "c_lq": c_lq, "w_lq": a_lq * c_lq}
         if plan:
-            d["goals"] = spec.sample_goals(k_goal, (p.goals, 1))
+            d["goals"] = spec.sample_goals(k_goal, (p.goals, 1), protocol=p)
             if p.tours > 0:
-                d["tour_goals"] = spec.sample_goals(k_tour, (p.tours, p.tour_waypoints))
+                d["tour_goals"] = spec.sample_goals(k_tour, (p.tours, p.tour_waypoints),
+                                                    protocol=p)
         return d
 
     return draws

@@ -46,7 +46,8 @@ class Member:
     log: list[dict] = dataclasses.field(default_factory=list)
     wall_before: float = 0.0     # training seconds before a resume
     error: str | None = None     # why it diverged
-    stopped_at: int | None = None  # where its stopping rule stopped it
+    stopped_at: int | None = None  # where its stopping rule (or the deadline) stopped it
+    stopped_by: str | None = None  # "rule" or "deadline"
     final: Any = None            # its (policy, encoder) params once it left the program
 
     @property
@@ -113,7 +114,24 @@ def validation(step: Iteration) -> None:
         val = stopping.validate(Agent(cfg, *step.params(k), step.programs.env))
         step.metrics[k].update({f"val_{n}": v for n, v in val.items() if n != "passed"})
         if val["passed"]:
-            step.members[k].stopped_at = step.it
+            step.members[k].stopped_at, step.members[k].stopped_by = step.it, "rule"
+
+
+class Deadline:
+    """Stops every going member once the run has trained ``seconds`` (counted from this
+    process's start of the loop; the iteration in progress finishes), with a checkpoint
+    there: a fixed wall-time budget (``train(..., max_seconds=)``). A resumed run goes on
+    from that checkpoint."""
+
+    def __init__(self, seconds: float):
+        self.seconds = float(seconds)
+
+    def __call__(self, step: Iteration) -> None:
+        if step.wall < self.seconds:
+            return
+        for k in step.metrics:
+            if step.members[k].stopped_at is None:
+                step.members[k].stopped_at, step.members[k].stopped_by = step.it, "deadline"
 
 
 class MetricsLog:
@@ -232,10 +250,12 @@ class EvalWarmUp:
 
 
 def default_hooks(members: list[Member], start: int, progress: bool,
-                  checks: bool = True) -> list:
-    """The run's hooks, in order: guard, validation (with ``checks``), log, checkpoints,
-    progress."""
-    hooks = [guard, *([validation] if checks else []), MetricsLog(members), checkpoints]
+                  checks: bool = True, max_seconds: float | None = None) -> list:
+    """The run's hooks, in order: guard, validation (with ``checks``), the deadline (with
+    ``max_seconds``), log, checkpoints, progress."""
+    hooks = [guard, *([validation] if checks else []),
+             *([Deadline(max_seconds)] if max_seconds is not None else []),
+             MetricsLog(members), checkpoints]
     if progress:
         hooks.append(ProgressBar(members, start))
     return hooks

@@ -115,7 +115,8 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
     After the last one is reached the planner goes on planning to it (``stop`` False), or
     acts as Algorithm 2's ``while not arrived`` loop, checked at every step (``stop``
     True): while within ``radius`` of the last waypoint the body gets the env's rest
-    action, all zeros (no thrust or turn; zero torques), and should it coast or fall out
+    action (``spec.rest_action``: all zeros, no thrust or turn, by default; the reacher's
+    brakes its joints), and should it coast or fall out
     of the radius the planner takes over again. Returns ``(records, reached [k]
     first-arrival step or -1)``; ``random`` acts uniformly at random instead (the chance
     level); ``alpha``, ``radius``, ``random`` and ``stop`` may be traced scalars."""
@@ -141,7 +142,7 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
             if random is not False:  # a traced flag
                 action = jnp.where(random, random_action(pol.env, kk), action)
         if stop is not False:  # Algorithm 2: no planning while arrived
-            action = jnp.where(stop & at_last, jnp.zeros_like(action), action)
+            action = jnp.where(stop & at_last, spec.rest_action(state, action), action)
         return (pol.env.step(state, action), i, reached, t + 1), _record(pol, state)
 
     init = (state, jnp.zeros((), jnp.int32), -jnp.ones((k,), jnp.int32), jnp.zeros((), jnp.int32))

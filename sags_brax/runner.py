@@ -17,6 +17,7 @@ import jax
 from sags_brax import parallel, stopping
 from sags_brax.agent import Agent
 from sags_brax.config import Config
+from sags_brax.errors import InputError
 from sags_brax.evaluation import evaluate
 from sags_brax.hooks import DivergenceError, EvalWarmUp, Iteration, Member, default_hooks
 from sags_brax.programs import RunPrograms, run_programs
@@ -28,7 +29,7 @@ __all__ = ["DivergenceError", "RunDirError", "run_loop", "train", "train_members
 def train(config: Config | None, out: str | None = None, *, resume: bool = False,
           force: bool = False, progress: bool = True, evaluate_at_end: bool = True,
           eval_seed: int | None = None, iterations: int | None = None,
-          devices: int | None = None) -> Agent:
+          devices: int | None = None, max_seconds: float | None = None) -> Agent:
     """Train SAGS with ``config``; returns the trained ``Agent`` (``agent.metrics`` holds
     the per-iteration log and ``agent.eval`` the final eval, if run). ``devices`` > 1
     trains data-parallel over that many devices (``sags_brax.parallel``).
@@ -39,8 +40,13 @@ def train(config: Config | None, out: str | None = None, *, resume: bool = False
     replaces the saved iteration count, which extends the run (or shortens one not yet
     that far; a run its stopping rule stopped stays stopped); it must be at least the
     iterations already done, and the new count is written to ``out/config.json``.
-    Without ``resume``, it overrides ``config.iterations``.
+    Without ``resume``, it overrides ``config.iterations``. ``max_seconds``: stop once
+    training has taken this long (a wall-time budget; ``iterations`` stays the ceiling).
     """
+    if max_seconds is not None and not (isinstance(max_seconds, (int, float))
+                                        and 0 < max_seconds < float("inf")):
+        raise InputError(f"max_seconds must be a positive number of seconds, got "
+                         f"{max_seconds!r}")
     if resume:
         if out is None:
             raise RunDirError("resume needs a run directory")
@@ -56,7 +62,7 @@ def train(config: Config | None, out: str | None = None, *, resume: bool = False
             not resume else RunDir(out)
     return train_members([config], [run], resume=resume, progress=progress,
                          evaluate_at_end=evaluate_at_end, eval_seed=eval_seed,
-                         devices=devices)[0]
+                         devices=devices, max_seconds=max_seconds)[0]
 
 
 def _resumed_config(run: RunDir, iterations: int | None) -> Config:
@@ -79,7 +85,8 @@ def _resumed_config(run: RunDir, iterations: int | None) -> Config:
 
 def train_members(configs: list[Config], runs: list[RunDir | None], *, names=None,
                   resume: bool = False, progress: bool = True, evaluate_at_end: bool = True,
-                  eval_seed: int | None = None, devices: int | None = None) -> list[Agent]:
+                  eval_seed: int | None = None, devices: int | None = None,
+                  max_seconds: float | None = None) -> list[Agent]:
     """Train runs that differ only in seed and ``config.SWEEPABLE`` values in one compiled
     program (one member: a plain run; several: a sweep, ``sags_brax.sweep``). Each
     member's ``RunDir`` (created by the caller; None: nothing written) is a normal run
@@ -107,7 +114,7 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
     start = 0
     if resume:
         state, start = _resume(programs, state, members[0], runs[0], checks)
-    hooks = default_hooks(members, start, progress and main, checks)
+    hooks = default_hooks(members, start, progress and main, checks, max_seconds)
     if checks and members[0].going:  # the checks need the eval's kernels
         hooks.insert(0, EvalWarmUp(Agent(configs[0], *initial[0], programs.env)))
     programs, state = run_loop(programs, state, members, start, hooks)
@@ -177,7 +184,7 @@ def _resume(programs: RunPrograms, state, mem: Member, run: RunDir, checks: bool
     cfg = mem.config
     if checks and start and start < cfg.iterations and stopping.checks_at(cfg, start):
         if stopping.validate(Agent(cfg, *programs.params(state, 0), programs.env))["passed"]:
-            mem.stopped_at = start
+            mem.stopped_at, mem.stopped_by = start, "rule"
     return state, start
 
 
@@ -188,15 +195,20 @@ def _final_eval(agent: Agent, mem: Member, initial, eval_seed: int | None, start
                   initial=initial)
     ev.update(env_steps=done * cfg.num_envs * cfg.episode_length,
               train_wall_time=mem.log[-1]["wall_time"] if mem.log else 0.0,
-              iterations=done, stopped_early=mem.stopped_at is not None)
+              iterations=done, stopped_early=mem.stopped_at is not None,
+              stopped_by=mem.stopped_by)
     return ev
 
 
 def _print_stops(members: list[Member]) -> None:
-    stopped = [m.stopped_at for m in members if m.stopped_at is not None]
+    stopped = [m.stopped_at for m in members if m.stopped_by == "rule"]
+    cfg = members[0].config
+    late = [m.stopped_at for m in members if m.stopped_by == "deadline"]
+    if late:
+        print(f"stopped at iteration {late[0]} of {cfg.iterations}: the time budget "
+              "(max_seconds) is spent", file=sys.stderr)
     if not stopped:
         return
-    cfg = members[0].config
     where = (f"iteration {stopped[0]}" if len(members) == 1 else
              f"iterations {', '.join(map(str, stopped))} ({len(stopped)} of "
              f"{len(members)} members)")

@@ -118,11 +118,12 @@ def _frame(ax, spec, title: str | None = None, points=()) -> None:
         ax.set_xlabel("step")
         ax.set_ylabel(names[0])
     elif spec.bounds is not None:
-        from matplotlib.patches import Rectangle  # matplotlib: heavy, loaded to draw
+        from matplotlib.patches import Circle, Rectangle  # matplotlib: heavy, loaded to draw
 
         lo, hi = ([float(v) for v in b] for b in spec.bounds)
         ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False,
-                               lw=1.0, ec="0.3"))
+                               lw=1.0, ec="0.3") if spec.reach is None else
+                     Circle((0.0, 0.0), spec.reach, fill=False, lw=1.0, ec="0.3"))
         for d, set_lim in enumerate((ax.set_xlim, ax.set_ylim)):
             mid, half = (lo[d] + hi[d]) / 2, (hi[d] - lo[d]) / 2 * PAD
             set_lim(mid - half, mid + half)
@@ -303,9 +304,12 @@ def default_skills(n: int) -> np.ndarray:
 
 def _scaled(spec, points) -> np.ndarray:
     """Points given in units of the arena's half-side (``[-1, 1]^P``) in the env's plane:
-    mapped into the arena box (bounded envs), or scaled by half of ``batched.extent``
+    mapped into the arena box (bounded envs; an arm's disc of reach: its inscribed
+    square), or scaled by half of ``batched.extent``
     (the farthest goal distance) for unbounded ones. Only the first P coordinates."""
     p = np.asarray(points, np.float64)[:, :spec.position_size]
+    if spec.reach is not None:  # the disc's inscribed square
+        return (p * spec.reach / np.sqrt(2)).astype(np.float32)
     if spec.bounds is not None:
         lo, hi = (np.asarray(b, np.float64) for b in spec.bounds)
         mid, out = (lo + hi) / 2, p * (hi - lo) / 2

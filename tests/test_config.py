@@ -28,6 +28,17 @@ def test_bad_values_are_named(changes, message):
         Config(**changes)
 
 
+def test_presets_apply_over_env_defaults_and_bad_ones_are_named():
+    gpu = Config.for_env("ant", preset="gpu", seed=3)
+    assert (gpu.num_envs, gpu.q_updates, gpu.batch_size, gpu.seed) == (256, 4096, 512, 3)
+    assert gpu.hidden_size == Config.for_env("ant").hidden_size == 256  # the env's default
+    assert Config.for_env("ant", preset="gpu", num_envs=8).num_envs == 8  # changes win
+    with pytest.raises(ConfigError, match="preset: ant has no preset 'tpu'; allowed: gpu"):
+        Config.for_env("ant", preset="tpu")
+    with pytest.raises(ConfigError, match="preset: amoeba has no preset 'gpu'; allowed: none"):
+        Config.for_env("amoeba", preset="gpu")
+
+
 def test_config_is_frozen_and_round_trips():
     cfg = Config(skills=2)
     with pytest.raises(dataclasses.FrozenInstanceError):

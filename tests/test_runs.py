@@ -225,3 +225,22 @@ def test_full_disk_is_one_line_and_leaves_no_partial_checkpoint(tmpfs, tmp_path,
     leftovers = [f for f in os.listdir(full / "run" / "checkpoints") if ".tmp" in f] \
         if os.path.isdir(full / "run" / "checkpoints") else []
     assert leftovers == []
+
+
+def test_time_budget_stops_with_a_checkpoint_and_resumes_on(tmp_path, tiny_config, capsys):
+    """``max_seconds``: the run ends after the iteration that spends the budget (here the
+    first), checkpointed there, its eval saying so; a resume trains on to the ceiling."""
+    out = str(tmp_path / "budget")
+    cfg = tiny_config(iterations=4, checkpoint_every=10)
+    agent = sags_brax.train(cfg, out, progress=True, max_seconds=1e-9)
+    assert agent.eval["iterations"] == 1 and agent.eval["stopped_by"] == "deadline"
+    assert [it for it, _ in RunDir(out).checkpoints()] == [1]
+    assert "the time budget (max_seconds) is spent" in capsys.readouterr().err
+    resumed = sags_brax.train(None, out, resume=True, progress=False)
+    assert resumed.eval["iterations"] == 4 and resumed.eval["stopped_by"] is None
+    for bad in (0, -1.0, float("inf"), "5"):
+        with pytest.raises(sags_brax.errors.InputError, match="max_seconds must be a "
+                                                               "positive number"):
+            sags_brax.train(cfg, None, max_seconds=bad)
+    assert main(["train", "--out", str(tmp_path / "m"), "--max-minutes", "0"]) == 2
+    assert "--max-minutes must be a positive number, got 0" in capsys.readouterr().err

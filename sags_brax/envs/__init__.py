@@ -9,7 +9,8 @@
 Every built env carries ``env.spec``, a ``TaskSpec`` (``sags_brax.envs.spec``): what SAGS
 needs from it. Every env name has an entry in ``REGISTRY``, an ``EnvInfo``: what the
 config needs to know before building it (``info(name)``). Adding an env is a module that
-defines the env and its ``EnvInfo``, and one line in ``_OWN`` below.
+defines the env and its ``EnvInfo``, and one line in ``_OWN`` below (``_WRAPPED`` for a
+Brax env given a module of its own, as the reacher: ``sags_brax.envs.reacher``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from brax import envs as brax_envs
 
-from sags_brax.envs import amoeba, planar, suite
+from sags_brax.envs import amoeba, planar, reacher, suite
 from sags_brax.envs.arena import ACTION_TABLE
 from sags_brax.envs.spec import EnvInfo, EvalProtocol, StoppingRule, TaskSpec
 from sags_brax.errors import InputError
@@ -26,8 +27,13 @@ _OWN = (amoeba.INFO, planar.INFO)
 for _info in _OWN:
     brax_envs.register_environment(_info.name, _info.make)
 
+# Brax's envs that have a module of their own here (not registered with Brax: Brax's
+# own name keeps Brax's env).
+_WRAPPED = (reacher.INFO,)
+
 REGISTRY: dict[str, EnvInfo] = {i.name: i for i in _OWN}
 REGISTRY.update({n: suite.info(n) for n in suite.brax_names(tuple(REGISTRY))})
+REGISTRY.update({i.name: i for i in _WRAPPED})
 SUITE_NAMES = tuple(n for n, i in REGISTRY.items() if i.suite)
 ENV_NAMES = tuple(sorted(n for n, i in REGISTRY.items() if not i.suite)) + SUITE_NAMES
 

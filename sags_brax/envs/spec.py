@@ -14,10 +14,20 @@ indexes an observation to find a position or assumes an arena.
   no zero-shot planning on them); ``zero_dims`` are features a target sets to zero (the
   velocity, so that the planner asks a momentum body to stop there).
   ``target_features(feat, goal)`` builds the target feature vector.
-- ``bounds``: the arena box ``(lo, hi)`` of the position plane, or ``None`` (unbounded).
+- ``bounds``: the arena box ``(lo, hi)`` of the position plane, or ``None`` (unbounded);
+  ``reach``: a disc of this radius about the origin inside the box, where the plane is an
+  arm's reach (reacher): goals must lie in it, coverage counts the cells that meet it.
+- ``goal_origin``: where goals are drawn around (default the origin; a point feature's
+  rest position, so that goals lie around where the point starts).
+- ``feature_unit``: the position features are the position divided by this length, so
+  that the encoder sees about the unit box whatever the body's size (reacher: its reach
+  0.21); goals and bounds stay in metres.
 - ``protocol``: the eval defaults that follow from the bounds and scale (goal
   distribution, arrival radius, planning budget, coverage cell size, rollout lengths).
 - ``render``: what filming needs (the MuJoCo model, ``qpos`` of a state, cameras).
+- ``rest(state) -> action``: what the body is given while it stays at a goal
+  (Algorithm 2's ``while not arrived``; ``None``: all zeros, no thrust or torque; an arm
+  with momentum brakes instead).
 - ``start_names``: what ``env.reset_at(rng, start)`` takes (x, y, heading for the arena
   bodies; the position for suite envs); a start of only the position entries is padded
   with zeros.
@@ -86,12 +96,15 @@ class RenderSpec:
     """What filming an env needs: ``model()`` builds its ``mujoco.MjModel``; ``qpos(state)``
     is the model's ``qpos`` for a state (jittable: rollouts record it); ``cameras`` the
     camera names offered, the first the default; ``track``: the camera follows the body
-    (unbounded envs) instead of framing the arena."""
+    (unbounded envs) instead of framing the arena; ``frame``: ``(x, y, z, distance)``, a
+    free camera (``render.scene.TRACK_VIEWS``) fixed on that point from that far, for a
+    model without cameras of its own (the reacher)."""
 
     model: Callable[[], Any]
     qpos: Callable[[Any], jax.Array]
     cameras: tuple[str, ...] = ("top",)
     track: bool = False
+    frame: tuple[float, float, float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,9 +118,19 @@ class TaskSpec:
     goal_dims: tuple[int, ...] | None
     zero_dims: tuple[int, ...] = ()
     bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    reach: float | None = None
+    goal_origin: tuple[float, ...] | None = None
+    feature_unit: float = 1.0
     protocol: EvalProtocol = EvalProtocol()
     render: RenderSpec | None = None
     start_names: tuple[str, ...] = ("x", "y", "heading")
+    rest: Callable[[Any], jax.Array] | None = None
+
+    def rest_action(self, state, action: jax.Array) -> jax.Array:
+        """The rest action in ``state``, shaped as ``action`` (``rest``, default zeros)."""
+        if self.rest is None:
+            return jnp.zeros_like(action)
+        return self.rest(state).astype(action.dtype)
 
     @property
     def start_size(self) -> int:
@@ -136,7 +159,7 @@ class TaskSpec:
         if self.goal_dims is None:
             raise InputError(f"{self.name}: features {self.feature!r} do not hold the "
                              "position, so goals cannot be planned to; use a position feature")
-        out = feat.at[..., jnp.asarray(self.goal_dims)].set(goal)
+        out = feat.at[..., jnp.asarray(self.goal_dims)].set(goal / self.feature_unit)
         if self.zero_dims:
             out = out.at[..., jnp.asarray(self.zero_dims)].set(0.0)
         return out
@@ -163,17 +186,25 @@ class TaskSpec:
             lo, hi = (np.asarray(b, np.float32) for b in self.bounds)
             bad = np.any((arr < lo) | (arr > hi), axis=1)
             if bad.any():
-                pt = arr[np.argmax(bad)].tolist()
+                pt = _point(arr[np.argmax(bad)])
                 box = ", ".join(f"{n} in [{a:g}, {b:g}]"
                                 for n, a, b in zip(self.position_names, lo, hi, strict=True))
                 raise InputError(f"{what} {pt} is outside the arena of {self.name}; allowed: "
                                  f"{box}")
+        if self.reach is not None:
+            far = np.linalg.norm(arr, axis=1) > self.reach + 1e-6
+            if far.any():
+                pt = _point(arr[np.argmax(far)])
+                raise InputError(f"{what} {pt} is out of reach of {self.name}; allowed: "
+                                 f"within {self.reach:g} of the origin")
         return arr
 
-    def sample_goals(self, key: jax.Array, shape: tuple[int, ...], origin=None) -> jax.Array:
-        """Goals of ``shape + (P,)`` by the protocol: uniform in the shrunk arena, or at a
-        uniform distance in ``protocol.goal_distance`` from ``origin`` (default 0)."""
-        p, proto = self.position_size, self.protocol
+    def sample_goals(self, key: jax.Array, shape: tuple[int, ...], origin=None,
+                     protocol: EvalProtocol | None = None) -> jax.Array:
+        """Goals of ``shape + (P,)`` by ``protocol`` (default the spec's): uniform in the
+        shrunk arena, or at a uniform distance in ``protocol.goal_distance`` from
+        ``origin`` (default ``goal_origin``, else 0)."""
+        p, proto = self.position_size, self.protocol if protocol is None else protocol
         if proto.goal_distance is None:
             if self.bounds is None:
                 raise InputError(f"{self.name}: an unbounded env needs protocol.goal_distance")
@@ -188,8 +219,9 @@ class TaskSpec:
         else:
             v = jax.random.normal(kr, shape + (p,))
             direction = v / jnp.linalg.norm(v, axis=-1, keepdims=True)
-        o = jnp.zeros((p,)) if origin is None else jnp.asarray(origin, jnp.float32)
-        return o + d * direction
+        if origin is None:
+            origin = self.goal_origin or (0.0,) * p
+        return jnp.asarray(origin, jnp.float32) + d * direction
 
     # -- coverage --
     def cells(self, positions) -> np.ndarray:
@@ -206,6 +238,8 @@ class TaskSpec:
             # (x - lo) / (hi - lo) * n: for Amoeba exactly the old (x + 1) / 2 * 20
             idx = np.clip(np.floor((xy - lo) / (hi - lo) * n.astype(xy.dtype)).astype(int),
                           0, n - 1)
+            if self.reach is not None:  # only the cells that meet the disc
+                idx = idx[self._meets_reach(idx)]
         else:
             idx = np.floor(xy / cell).astype(int)
         return np.unique(idx, axis=0) if len(idx) else idx
@@ -216,9 +250,31 @@ class TaskSpec:
         k = int(len(self.cells(positions)))
         if self.bounds is None:
             return {"coverage": float(k), "coverage_cells": k}
+        return {"coverage": k / self.total_cells, "coverage_cells": k}
+
+    @property
+    def total_cells(self) -> int:
+        """The cells of a bounded arena: all of its box, or those that meet the ``reach``
+        disc."""
         lo, hi = (np.asarray(b, np.float64) for b in self.bounds)
-        total = int(np.prod(np.maximum(np.round((hi - lo) / self.protocol.cell), 1)))
-        return {"coverage": k / total, "coverage_cells": k}
+        n = np.maximum(np.round((hi - lo) / self.protocol.cell), 1).astype(int)
+        if self.reach is None:
+            return int(np.prod(n))
+        idx = np.stack(np.meshgrid(*(np.arange(m) for m in n), indexing="ij"), -1)
+        return int(np.sum(self._meets_reach(idx.reshape(-1, len(n)))))
+
+    def _meets_reach(self, idx: np.ndarray) -> np.ndarray:
+        """Whether the cells ``idx`` ``[k, P]`` of the bounds' grid meet the ``reach`` disc
+        (the cell's nearest point to the origin is within it)."""
+        lo, hi = (np.asarray(b, np.float64) for b in self.bounds)
+        side = (hi - lo) / np.maximum(np.round((hi - lo) / self.protocol.cell), 1)
+        a, b = lo + idx * side, lo + (idx + 1) * side
+        return np.linalg.norm(np.clip(0.0, a, b), axis=-1) <= self.reach
+
+
+def _point(p: np.ndarray) -> str:
+    """A point as a message shows it: ``[0.2, 0.1]``, not float32's 17 digits."""
+    return str([round(float(v), 6) for v in p])
 
 
 Rule = Mapping[str, tuple[str, float]]
@@ -258,7 +314,11 @@ class EnvInfo:
     - ``stopping``: its ``StoppingRule`` (``None``: no stopping when done);
     - ``action_table``: ``[K, action_size]`` actions of the discrete soft-Q agent
       (``None``: continuous agents only);
-    - ``suite``: one of Brax's own envs (``sags_brax.envs.suite``).
+    - ``suite``: one of Brax's own envs (``sags_brax.envs.suite``);
+    - ``presets``: named sets of config fields for other hardware, by name (``gpu``: sized
+      for one GPU), applied over ``train_defaults`` by ``Config.for_env(env, preset=)``;
+    - ``check_point(feature)``: raises a one-line ``InputError`` unless ``feature`` is a
+      point feature of the env's model (``sags_brax.envs.bodies``; ``None``: it has none).
     """
 
     name: str
@@ -271,6 +331,25 @@ class EnvInfo:
     stopping: StoppingRule | None = None
     action_table: np.ndarray | None = None
     suite: bool = False
+    check_point: Callable[[str], None] | None = None
+    presets: Mapping[str, Mapping[str, Any]] = dataclasses.field(
+        default_factory=lambda: MappingProxyType({}))
+
+    def check_feature(self, feature: str) -> None:
+        """A one-line ``InputError`` unless ``feature`` is one the env offers: a name of
+        ``features`` or a point feature of its model."""
+        if feature in self.features:
+            return
+        if self.check_point is None:
+            raise feature_error(self.name, feature, self.features)
+        if "." in feature:
+            self.check_point(feature)  # names the bad body or axes
+            return
+        try:
+            self.check_point(feature)
+        except InputError:
+            raise feature_error(self.name, feature,
+                                (*self.features, "<body>[.axes]")) from None
 
 
 def feature_error(env: str, name, allowed) -> InputError:

@@ -22,11 +22,13 @@ from types import MappingProxyType
 
 import jax
 import jax.numpy as jnp
+import mujoco
 from brax import envs as brax_envs
 from brax.envs.base import Env, State
 
+from sags_brax.envs import bodies
 from sags_brax.envs.ground import FLOOR_GEOMS, solid_ground
-from sags_brax.envs.spec import EnvInfo, EvalProtocol, RenderSpec, TaskSpec, feature_error
+from sags_brax.envs.spec import EnvInfo, EvalProtocol, RenderSpec, TaskSpec
 from sags_brax.errors import InputError
 
 # Backends Brax offers; the default per env is the fastest measured on a 2-core CPU
@@ -50,6 +52,9 @@ PROTOCOLS = {
     "ant": SUITE_PROTOCOL,
     "humanoid": SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0)),
     "halfcheetah": SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0), radius=1.0),
+    # an arm on a table (its point features: tips_arm, object): goals within its reach
+    "pusher": SUITE_PROTOCOL.replace(goal_distance=(0.05, 0.3), radius=0.05, cell=0.05,
+                                     goal_steps=100, coverage_steps=100),
 }
 
 # Config fields that differ for the suite (``Config.for_env``): SAC-sized networks (2 x 256,
@@ -71,6 +76,20 @@ TRAIN_DEFAULTS = MappingProxyType(dict(
     weight_decay=0.0))
 
 
+# One GPU (``Config.for_env(env, preset="gpu")``, ``sags-brax train --preset gpu``):
+# 4x the episodes per iteration (256 x 200 = 51,200 env steps), 8x the gradient steps
+# (4,096 per iteration: one per 12.5 env steps, twice the CPU default's ratio), batches
+# of 512 (1,024 for the encoder), a 2 x 10^6 buffer; a checkpoint every 5 iterations
+# (400 kept) for the coverage curve; 2,000 iterations as the ceiling of a run that a
+# wall-time budget (``--max-minutes``) ends. Sized from the GPU's strengths (wide batches
+# and parallel envs are nearly free, sequential updates are not), not yet run on one:
+# scripts/gpu_run.py.
+GPU_PRESET = MappingProxyType(dict(
+    num_envs=256, episode_length=200, batch_size=512, q_updates=4096,
+    encoder_batch_size=1024, buffer_size=2_000_000, iterations=2000, checkpoint_every=5,
+    keep_checkpoints=400))
+
+
 def brax_names(own=("amoeba", "planar")) -> tuple[str, ...]:
     """Brax's registered envs but ``own`` (ours, registered with Brax too) and ``fast``
     (Brax's test env)."""
@@ -85,7 +104,9 @@ def features_of(name: str) -> tuple[str, ...]:
 def info(name: str) -> EnvInfo:
     """The registry's entry for Brax env ``name``."""
     return EnvInfo(name=name, make=lambda **kw: SuiteEnv(name, **kw), features=features_of(name),
-                   backends=BACKENDS, train_defaults=TRAIN_DEFAULTS, suite=True)
+                   backends=BACKENDS, train_defaults=TRAIN_DEFAULTS, suite=True,
+                   check_point=lambda f: bodies.parse(name, f),
+                   presets=MappingProxyType({"gpu": GPU_PRESET}))
 
 
 class SuiteEnv(Env):
@@ -94,7 +115,9 @@ class SuiteEnv(Env):
     Args:
       name: a registered Brax env (``brax_names()``).
       features: ``xy`` (torso position, default; ``x`` for 1-D envs), ``xy_vel`` (position
-        and velocity; ``x_vel``), or ``obs`` (the whole observation: no planning).
+        and velocity; ``x_vel``), ``obs`` (the whole observation: no planning), or a
+        point feature ``<body>[.axes]`` (``sags_brax.envs.bodies``: e.g. ``torso.xyz``,
+        pusher's ``tips_arm.xyz``).
       backend: a Brax backend (``BACKENDS``); default the fastest measured here.
       random_start: Brax's reset noise on the initial pose (True, default) or none.
       terminate: keep Brax's early termination (off by default).
@@ -132,14 +155,22 @@ class SuiteEnv(Env):
         self.name, self.backend_name = name, backend
         self._obs_size: int | None = None
         self.random_start, self.terminate = bool(random_start), bool(terminate)
+        self.feature = features or features_of(name)[0]
+        if self.feature == "xy" and name in ONE_D:
+            self.feature = "x"  # the generic default name maps to the 1-D plane
+        self.spec = self._spec(self.feature)
+
+    def _spec(self, feature: str) -> TaskSpec:
+        """The ``TaskSpec`` for ``feature``: the torso's kinds (``features_of``), the whole
+        observation, or a point feature (``sags_brax.envs.bodies``: a body's position,
+        which is then the position plane too, with goals around where it rests)."""
+        name = self.name
         one_d = name in ONE_D
         pos_names = ("x",) if one_d else ("x", "y")
         p = len(pos_names)
-        kinds = ("x", "x_vel", "obs") if one_d else ("xy", "xy_vel", "obs")
-        feature = features or kinds[0]
-        if feature == "xy" and one_d:
-            feature = "x"  # the generic default name maps to the 1-D plane
+        kinds = features_of(name)
         pos = lambda s: s.pipeline_state.q[..., :p]
+        origin = None
         if feature == kinds[0]:
             feats, names, zero = pos, pos_names, ()
         elif feature == kinds[1]:
@@ -148,34 +179,57 @@ class SuiteEnv(Env):
         elif feature == "obs":
             feats, names, zero = (lambda s: s.obs), tuple(
                 f"obs{i}" for i in range(self.observation_size)), ()
-        else:
-            raise feature_error(name, feature, kinds)
-        self.feature = feature
-        self.spec = TaskSpec(
+        elif feature not in kinds:
+            info(name).check_feature(feature)  # a point feature, or one line saying why not
+            point = bodies.body_point(name, feature, self.sys.link_names,
+                                      "x" if one_d else "xy")
+            body = feature.partition(".")[0]
+            pos_names = names = tuple(f"{body}.{bodies.AXES[a]}" for a in point.axes)
+            pos = feats = lambda s: point(s.pipeline_state)
+            zero, origin = (), bodies.rest_position(self.sys.mj_model, point)
+        return TaskSpec(
             name=name, feature=feature, feature_names=names, features=feats,
             position_names=pos_names, position=pos,
-            goal_dims=None if feature == "obs" else tuple(range(p)), zero_dims=zero,
-            bounds=None, protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
-            render=RenderSpec(lambda: self._env.sys.mj_model,
+            goal_dims=None if feature == "obs" else tuple(range(len(pos_names))),
+            zero_dims=zero, bounds=None, goal_origin=origin,
+            protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
+            render=RenderSpec(lambda: self.sys.mj_model,
                               lambda s: s.pipeline_state.q, ("track", "side"), track=True),
-            start_names=pos_names)
+            start_names=self._start_names(pos_names if feature in kinds else ("x", "y")[:p]))
+
+    def _start_names(self, torso: tuple[str, ...]) -> tuple[str, ...]:
+        """What ``reset_at`` sets: the first entries of ``q``, the torso's position where
+        the model's root joint is free or a slide (``torso``), else the first joints'
+        names (an arm's angles)."""
+        mj = self.sys.mj_model
+        if mj.njnt and mj.jnt_type[0] == mujoco.mjtJoint.mjJNT_HINGE:
+            return tuple(mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_JOINT, j)
+                         for j in range(min(len(torso), mj.njnt)))
+        return torso
 
     # -- Brax Env API --
     def reset(self, rng: jax.Array) -> State:
-        state = self._env.reset(rng)
+        state = self._observed(self._env.reset(rng))
         return self._clean(state, state, jnp.zeros((), jnp.float32))
 
     def reset_at(self, rng: jax.Array, start: jax.Array) -> State:
-        """Reset with the torso at ``start`` (its position entries): the observation is
+        """Reset with the first entries of ``q`` at ``start`` (``spec.start_names``: the
+        torso's position; an arm's first joint angles). For the torso the observation is
         unchanged, since it excludes the current position."""
         state = self._env.reset(rng)
         ps = state.pipeline_state
-        q = ps.q.at[: self.spec.position_size].set(jnp.asarray(start, jnp.float32))
+        start = jnp.asarray(start, jnp.float32)
+        q = ps.q.at[: start.shape[-1]].set(start)
         ps = self._env.pipeline_init(q, ps.qd)
-        return self._clean(state.replace(pipeline_state=ps), state, jnp.zeros((), jnp.float32))
+        state = self._observed(state.replace(pipeline_state=ps))
+        return self._clean(state, state, jnp.zeros((), jnp.float32))
+
+    def _observed(self, state: State) -> State:
+        """``state`` with the observation the agent sees: Brax's (an env may change it)."""
+        return state
 
     def step(self, state: State, action: jax.Array) -> State:
-        nxt = self._env.step(state, jnp.clip(action, -1.0, 1.0))
+        nxt = self._observed(self._env.step(state, jnp.clip(action, -1.0, 1.0)))
         ps = nxt.pipeline_state
         bad = ~(_finite(ps.q) & _finite(ps.qd) & _finite(nxt.obs))
         stop = bad | (state.info["bad"] > 0)
@@ -196,7 +250,7 @@ class SuiteEnv(Env):
         """From the shape of a traced reset: Brax's own property runs ``reset`` eagerly,
         which on MJX compiles about a thousand small programs (30 s on 2 cores)."""
         if self._obs_size is None:
-            obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
+            obs = jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs
             self._obs_size = int(obs.shape[-1])
         return self._obs_size
 

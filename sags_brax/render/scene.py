@@ -25,8 +25,10 @@ REACHED_RGBA = (0.1, 0.8, 0.1, 1.0)
 TRAIL_RGBA = (0.05, 0.55, 0.55, 1.0)
 ROUTE_RGBA = (0.6, 0.1, 0.6, 1.0)
 MAX_TRAIL = 400  # segments drawn at most (longer trails are subsampled)
-# Free cameras of tracking specs: (azimuth, elevation) in degrees.
-TRACK_VIEWS = {"track": (90.0, -30.0), "side": (90.0, -8.0)}
+# Free cameras of tracking specs and of specs that frame a point (``RenderSpec.frame``):
+# (azimuth, elevation) in degrees.
+TRACK_VIEWS = {"track": (90.0, -30.0), "side": (90.0, -8.0), "top": (90.0, -90.0),
+               "angled": (90.0, -50.0)}
 TRACK_DISTANCE = 4.0  # camera distance in body sizes (ant: about 4.8, humanoid 5.2)
 
 
@@ -42,11 +44,14 @@ class View:
         if name not in rs.cameras:
             raise RenderError(f"unknown camera {name!r}; allowed: {allowed_cameras(spec)}")
         self.model, self.name = model, name
-        self.free = rs.track and name in TRACK_VIEWS
+        self.free = (rs.track or rs.frame is not None) and name in TRACK_VIEWS
         if self.free:
             self.root = int(model.jnt_bodyid[0]) if model.njnt else min(1, model.nbody - 1)
             self.azimuth, self.elevation = TRACK_VIEWS[name]
             self.distance = TRACK_DISTANCE * body_size(model, self.root)
+            self.lookat = None if rs.track else np.asarray(rs.frame[:3], np.float64)
+            if not rs.track:
+                self.distance = float(rs.frame[3])
             self._cam = mujoco.MjvCamera()
             self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             self._cam.azimuth, self._cam.elevation = self.azimuth, self.elevation
@@ -59,8 +64,11 @@ class View:
     def camera(self, data: mujoco.MjData):
         if not self.free:
             return self.name
-        self._cam.lookat[:] = data.xpos[self.root]
+        self._cam.lookat[:] = self._lookat(data)
         return self._cam
+
+    def _lookat(self, data: mujoco.MjData) -> np.ndarray:
+        return np.array(data.xpos[self.root]) if self.lookat is None else self.lookat
 
     def pose(self, data: mujoco.MjData):
         if not self.free:
@@ -70,7 +78,7 @@ class View:
         a, e = math.radians(self.azimuth), math.radians(self.elevation)
         fwd = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
         up = np.array([-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e)])
-        pos = np.array(data.xpos[self.root]) - self.distance * fwd
+        pos = self._lookat(data) - self.distance * fwd
         return pos, fwd, up, float(self.model.vis.global_.fovy)
 
 
