@@ -167,6 +167,7 @@ def test_pusher_arm_tip_is_brax_observation():
     np.testing.assert_allclose(spec.goal_origin, (0.821, -0.6, 0.0), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_short_reacher_run_evaluates_with_chance_rows_and_films(tmp_path):
     out = str(tmp_path / "r")
     cfg = Config.for_env("reacher", **TINY)
