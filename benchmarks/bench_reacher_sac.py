@@ -28,7 +28,6 @@ import argparse
 import functools
 import json
 import os
-import subprocess
 import sys
 import time
 import warnings
@@ -58,12 +57,13 @@ def sags_row(cfg, goals, seed):
     return rows, agent
 
 
-def sac_row(backend, env_steps, goals, seed, radius, steps):
+def sac_row(backend, env_steps, goals, seed, radius, steps, position):
+    """Brax's SAC on the task reward, scored on ``goals``; ``position(state)``: the
+    fingertip (the reacher spec's position plane, which reads Brax's own state)."""
     from brax import envs as brax_envs
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
 
-    from sags_brax.envs.reacher import FINGERTIP
     from sags_brax.evaluation import goal_metrics
 
     env = brax_envs.get_environment("reacher", backend=backend)
@@ -89,10 +89,10 @@ def sac_row(backend, env_steps, goals, seed, radius, steps):
 
         def body(s, k):
             a, _ = policy(s.obs, k)
-            return env.step(s, a), FINGERTIP(s.pipeline_state)
+            return env.step(s, a), position(s)
 
         last, pos = jax.lax.scan(body, state, jax.random.split(key, steps))
-        return jnp.concatenate([pos, FINGERTIP(last.pipeline_state)[None]], axis=0)
+        return jnp.concatenate([pos, position(last)[None]], axis=0)
 
     keys = jax.random.split(jax.random.PRNGKey(seed), len(goals))
     pos = np.asarray(jax.jit(jax.vmap(episode))(jnp.asarray(goals), keys))
@@ -101,18 +101,6 @@ def sac_row(backend, env_steps, goals, seed, radius, steps):
     row = goal_metrics(pos, goals, reached, radius, steps)
     row.update(train_seconds=round(wall, 1), eval_reward_curve=curve)
     return row
-
-
-def _commit() -> str | None:
-    """The commit that ran, ``-dirty`` if the package differs from it."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True, cwd=os.path.dirname(__file__)).stdout
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "sags_brax"],
-                               capture_output=True, text=True, cwd=os.path.dirname(__file__))
-        return head.strip() + ("-dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 def main(argv=None) -> int:
@@ -126,6 +114,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     warnings.simplefilter("ignore")
     import sags_brax
+    from sags_brax.compare import source_commit
 
     cfg = sags_brax.Config.for_env("reacher", seed=args.seed,
                                    **({} if args.iterations is None else
@@ -136,10 +125,10 @@ def main(argv=None) -> int:
     env_steps = cfg.iterations * cfg.num_envs * cfg.episode_length
     pr = spec.protocol
     rows["Brax SAC, task reward"] = sac_row(agent.env.backend, env_steps, goals, args.seed,
-                                            pr.radius, pr.goal_steps)
+                                            pr.radius, pr.goal_steps, spec.position)
     result = {"command": "python benchmarks/bench_reacher_sac.py " + " ".join(argv or
                                                                             sys.argv[1:]),
-              "commit": _commit(), "date": time.strftime("%Y-%m-%d"), "cores": os.cpu_count(),
+              "commit": source_commit(), "date": time.strftime("%Y-%m-%d"), "cores": os.cpu_count(),
               "device": jax.devices()[0].platform, "backend": agent.env.backend,
               "env_steps": env_steps, "targets": args.targets, "radius": pr.radius,
               "steps": pr.goal_steps, "rows": rows}

@@ -5,8 +5,10 @@
 
 Evaluates every checkpoint with the env's coverage protocol (random skills' rollouts, no
 goals; the rollouts compile once for all checkpoints) and writes ``OUT.json`` (one row per
-checkpoint: iteration, env steps, coverage, coverage_cells, displacement) and ``OUT.png``,
-with the random policy's coverage as a dashed line (default OUT: RUN/coverage_curve).
+checkpoint: iteration, env steps, training seconds, coverage, coverage_cells,
+displacement) and ``OUT.png`` (against env steps and against training seconds), with the
+random policy's coverage (in the first checkpoint's eval) as a dashed line (default OUT:
+RUN/coverage_curve).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ def main(argv=None) -> int:
     cfg = agent.config
     proto = agent.spec.protocol.replace(goals=0, tours=0)
     steps_per_iter = cfg.num_envs * cfg.episode_length
+    wall = {r["iteration"]: r["wall_time"] for r in RunDir(args.run).metrics()}
     rows, random_cov = [], None
     for it, path in RunDir(args.run).checkpoints():
         pp, ep = RunDir(args.run).load_params(cfg, agent.env, path)
@@ -45,7 +48,8 @@ def main(argv=None) -> int:
         if random_cov is None:
             random_cov = ev["random_policy"]["coverage"]
         rows.append({"iteration": it, "env_steps": it * steps_per_iter,
-                     "coverage": ev["coverage"], "coverage_cells": ev["coverage_cells"],
+                     "wall_time": wall.get(it), "coverage": ev["coverage"],
+                     "coverage_cells": ev["coverage_cells"],
                      "displacement": ev["displacement"]})
         print(json.dumps(rows[-1]), file=sys.stderr)
     if not rows:
@@ -55,13 +59,15 @@ def main(argv=None) -> int:
     with open(out + ".json", "w") as fh:
         json.dump({"run": args.run, "seed": args.seed, "random_policy_coverage": random_cov,
                    "rows": rows}, fh, indent=1)
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot([r["env_steps"] for r in rows], [r["coverage"] for r in rows], "o-", label="SAGS")
-    ax.axhline(random_cov, ls="--", c="grey", label="random policy")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("coverage" + (" (cells)" if agent.spec.bounds is None else ""))
-    ax.set_title(f"{cfg.env}, {cfg.skills} skills, seed {cfg.seed}")
-    ax.legend()
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2), sharey=True)
+    for ax, key, label in ((axes[0], "env_steps", "env steps"),
+                           (axes[1], "wall_time", "training seconds")):
+        ax.plot([r[key] for r in rows], [r["coverage"] for r in rows], "o-", label="SAGS")
+        ax.axhline(random_cov, ls="--", c="grey", label="random policy")
+        ax.set_xlabel(label)
+    axes[0].set_ylabel("coverage" + (" (cells)" if agent.spec.bounds is None else ""))
+    axes[0].legend()
+    fig.suptitle(f"{cfg.env}, {cfg.skills} skills, seed {cfg.seed}")
     fig.tight_layout()
     fig.savefig(out + ".png", dpi=100)
     print(out + ".json", out + ".png")

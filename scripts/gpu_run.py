@@ -8,10 +8,10 @@ curve and a film of its skills.
    until ``--minutes`` of training are spent (``train(..., max_seconds=)``; the iteration
    in progress finishes), a checkpoint every 5 iterations, then the final eval with its
    random-policy and untrained rows (``OUT/eval.json``).
-2. Evaluates every checkpoint's coverage with the env's protocol and eval seed
-   ``seed + 1000``, the random policy's in the same eval as the first:
-   ``OUT/coverage_curve.json`` (iteration, env steps, training seconds, coverage) and
-   ``.png`` (coverage against env steps and against wall time, random dashed).
+2. ``scripts/coverage_curve.py`` on the run: every checkpoint's coverage with the env's
+   protocol and eval seed ``seed + 1000``, the random policy's in the same eval as the
+   first: ``OUT/coverage_curve.json`` (iteration, env steps, training seconds, coverage)
+   and ``.png`` (coverage against env steps and against training seconds).
 3. Films 4 random skills: ``OUT/skills.mp4``.
 4. With ``--brax-sac``: Brax's own SAC and SAGS's trainer timed side by side on the same
    device at the preset's envs (``benchmarks/bench_suite.py --quick``), for their
@@ -60,7 +60,13 @@ def main(argv=None) -> int:
           f"{config.episode_length} steps, {config.q_updates} updates an iteration, "
           f"{args.minutes:g} min", file=sys.stderr)
     agent = sags_brax.train(config, out, force=True, max_seconds=60.0 * args.minutes)
-    curve = coverage_curve(out, args.seed + 1000)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import coverage_curve  # scripts/coverage_curve.py: every checkpoint's coverage
+
+    curve = os.path.join(out, "coverage_curve")
+    if coverage_curve.main(["--run", out, "--seed", str(args.seed + 1000), "--out", curve]):
+        return 1
+    curve += ".json"
     video = os.path.join(out, "skills.mp4")
     cli.main(["render", "--run", out, "--random", "4", "--out", video,
               *(["--width", "64", "--height", "48", "--steps", "10"] if args.tiny else [])])
@@ -76,51 +82,6 @@ def main(argv=None) -> int:
                        check=True)
     print(json.dumps(result))
     return 0
-
-
-def coverage_curve(run: str, seed: int) -> str:
-    """Every checkpoint's coverage against env steps and training seconds, with the random
-    policy's (computed in the first checkpoint's eval): ``RUN/coverage_curve.json`` and
-    ``.png``. Returns the JSON's path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    import sags_brax
-    from sags_brax.agent import Agent
-    from sags_brax.evaluation import evaluate
-    from sags_brax.rundir import RunDir
-
-    agent = sags_brax.load(run)
-    cfg, rd = agent.config, RunDir(run)
-    wall = {r["iteration"]: r["wall_time"] for r in rd.metrics()}
-    proto = agent.spec.protocol.replace(goals=0, tours=0)
-    rows, random_cov = [], None
-    for it, path in rd.checkpoints():
-        params = rd.load_params(cfg, agent.env, path)
-        ev = evaluate(Agent(cfg, *params, agent.env), seed, proto, chance=random_cov is None)
-        if random_cov is None:
-            random_cov = ev["random_policy"]["coverage"]
-        rows.append({"iteration": it, "env_steps": it * cfg.num_envs * cfg.episode_length,
-                     "wall_time": wall.get(it), "coverage": ev["coverage"]})
-    path = os.path.join(run, "coverage_curve.json")
-    with open(path, "w") as fh:
-        json.dump({"run": run, "seed": seed, "random_policy_coverage": random_cov,
-                   "rows": rows}, fh, indent=1)
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2), sharey=True)
-    for ax, key, label in ((axes[0], "env_steps", "env steps"),
-                           (axes[1], "wall_time", "training seconds")):
-        ax.plot([r[key] for r in rows], [r["coverage"] for r in rows], "o-", label="SAGS")
-        ax.axhline(random_cov, ls="--", c="grey", label="random policy")
-        ax.set_xlabel(label)
-    axes[0].set_ylabel("coverage" + (" (cells)" if agent.spec.bounds is None else ""))
-    axes[0].legend()
-    fig.suptitle(f"{cfg.env}, {cfg.skills} skills, seed {cfg.seed}")
-    fig.tight_layout()
-    fig.savefig(path[:-5] + ".png", dpi=100)
-    plt.close(fig)
-    return path
 
 
 if __name__ == "__main__":

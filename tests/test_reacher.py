@@ -59,7 +59,7 @@ def test_the_target_is_neither_feature_nor_observation(arm):
     ps = state.pipeline_state
     moved = state.replace(pipeline_state=env._env.pipeline_init(
         ps.q.at[2:4].set(jnp.array([0.15, -0.1])), ps.qd))
-    moved = env._observed(moved)
+    moved = moved.replace(obs=reacher.arm_obs(env._env._get_obs(moved.pipeline_state)))
     assert env.spec.feature_size == 2 and env.observation_size == 8
     np.testing.assert_allclose(env.spec.features(moved), env.spec.features(state), atol=1e-6)
     np.testing.assert_allclose(moved.obs, state.obs, atol=1e-6)

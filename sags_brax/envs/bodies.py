@@ -27,10 +27,13 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from brax import math
 
 from sags_brax.errors import InputError
 
 AXES = "xyz"
+# Brax's ``math.rotate`` (one vector by one quaternion) over any batch of quaternions.
+_rotate = jnp.vectorize(math.rotate, signature="(3),(4)->(3)")
 # Brax's asset file of each env whose file is not named after it.
 ASSETS = {"halfcheetah": "half_cheetah.xml"}
 
@@ -109,14 +112,6 @@ def rest_position(mj_model, point: BodyPoint) -> tuple[float, ...]:
     rot = np.asarray(data.xmat[link]).reshape(3, 3)
     pos = np.asarray(data.xpos[link]) + rot @ np.asarray(point.offset)
     return tuple(float(pos[a]) for a in point.axes)
-
-
-def _rotate(v: jax.Array, q: jax.Array) -> jax.Array:
-    """``v`` rotated by the unit quaternions ``q`` ``[..., 4]`` (w, x, y, z), batched:
-    ``v + 2 w (u x v) + 2 u x (u x v)`` with ``u = q[1:]``."""
-    w, u = q[..., :1], q[..., 1:]
-    uv = jnp.cross(u, jnp.broadcast_to(v, u.shape))
-    return v + 2.0 * (w * uv + jnp.cross(u, uv))
 
 
 def body_point(env: str, feature: str, link_names, default_axes: str = "xy") -> BodyPoint:

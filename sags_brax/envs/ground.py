@@ -80,26 +80,23 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from pathlib import Path
 from xml.etree import ElementTree
 
-import brax
 import mujoco
 import numpy as np
 from brax.io import mjcf
 
+from sags_brax.envs.bodies import asset_path
 from sags_brax.errors import InputError
 
-# Per env: Brax's asset file, and the geoms given floor contact: the torso's, and with
+# Per env: the geoms given floor contact (in Brax's asset file): the torso's, and with
 # ``limbs=True`` the limbs' too (why these: the module docstring).
 FLOOR_GEOMS = {
     "ant": {
-        "asset": "ant.xml",
         "torso": ("torso_geom",),
         "limbs": ("left_leg_geom", "right_leg_geom", "back_leg_geom", "rightback_leg_geom"),
     },
     "humanoid": {
-        "asset": "humanoid.xml",
         "torso": ("torso1", "head", "butt"),
         "limbs": ("right_shin1", "left_shin1", "right_uarm1", "right_hand",
                   "left_uarm1", "left_hand"),
@@ -131,7 +128,7 @@ def solid_ground(env, name: str, limbs: bool = True) -> None:
 
     Calling it again adds to what an earlier call gave (torso, then limbs)."""
     geoms = floor_geoms(name, limbs)
-    path = Path(brax.__file__).parent / "envs" / "assets" / FLOOR_GEOMS[name]["asset"]
+    path = asset_path(name)
     cur = env.sys.mj_model
     floor = _floor_bit(cur)
     bits = {}  # the contacts the env has now (Brax's, or an earlier call's), by geom
@@ -149,7 +146,7 @@ def solid_ground(env, name: str, limbs: bool = True) -> None:
         new = mjcf.loads(_with_bits(xml, {**bits, **{g: (floor, 0) for g in geoms}}))
     if not all(_same(getattr(old, f), getattr(env.sys, f))
                for f in ("geom_type", "geom_size", "geom_bodyid", "body_parentid")):
-        raise InputError(f"env's model is not Brax's {FLOOR_GEOMS[name]['asset']}")
+        raise InputError(f"env's model is not Brax's {path.name}")
     env.sys = _merge(env.sys, old, new, "sys")
 
 

@@ -78,15 +78,17 @@ class ReacherEnv(suite.SuiteEnv):
         fingertip, or another body) in units of the reach and the point itself as the
         position plane, in the disc of reach where it is an x, y point; ``obs``: the
         fingertip's plane, no planning."""
+        INFO.check_feature(feature)  # the arm's features, not the suite's torso kinds
         base = super()._spec(feature)
         point = base.goal_dims is not None
+        tip = bodies.body_point("reacher", "fingertip", self.sys.link_names)
         feats = (lambda s: base.features(s) / REACH) if point else base.features
         disc = not point or base.position_names[0].endswith(".x") and base.position_size == 2
         return TaskSpec(
             name="reacher", feature=feature, feature_names=base.feature_names,
             features=feats,
             position_names=base.position_names if point else ("fingertip.x", "fingertip.y"),
-            position=base.position if point else _fingertip,
+            position=base.position if point else (lambda st: tip(st.pipeline_state)),
             goal_dims=base.goal_dims, feature_unit=REACH if point else 1.0,
             bounds=((-REACH, -REACH), (REACH, REACH)) if disc else None,
             reach=REACH if disc else None, protocol=PROTOCOL,
@@ -111,10 +113,14 @@ class ReacherEnv(suite.SuiteEnv):
                                                maxval=JOINT1_RANGE)])
         return self.reset_at(k_reset, angles)
 
-    def _observed(self, state: State) -> State:
-        """The arm's observation, from the physics state (a start set by ``reset_at``
-        changes it: Brax's ``_get_obs``, the reacher's own reader)."""
+    def reset_at(self, rng: jax.Array, start: jax.Array) -> State:
+        """Reset with the joint angles at ``start``; the observation read again from the
+        arm so set (Brax's ``_get_obs``, the reacher's own reader)."""
+        state = super().reset_at(rng, start)
         return state.replace(obs=arm_obs(self._env._get_obs(state.pipeline_state)))
+
+    def _observed(self, state: State) -> State:
+        return state.replace(obs=arm_obs(state.obs))
 
 
 def arm_obs(brax_obs: jax.Array) -> jax.Array:
@@ -122,15 +128,6 @@ def arm_obs(brax_obs: jax.Array) -> jax.Array:
     fingertip - target (3)]``: ``[cos q, sin q, fingertip velocity, fingertip x, y]``."""
     tip = brax_obs[..., 8:10] + brax_obs[..., 4:6]
     return jnp.concatenate([brax_obs[..., :4], brax_obs[..., 6:8], tip], axis=-1)
-
-
-# The fingertip on the second link (Brax's link 1), as Brax's reacher observation reads it.
-FINGERTIP = bodies.BodyPoint(link=1, offset=(0.11, 0.0, 0.0), axes=(0, 1))
-
-
-def _fingertip(state) -> jax.Array:
-    """The fingertip's x, y in metres (the position plane, whatever the features)."""
-    return FINGERTIP(state.pipeline_state)
 
 
 def _filmed_qpos(state) -> jax.Array:
