@@ -94,18 +94,24 @@ class Agent:
 
     def follow(self, waypoints, max_steps: int = 400, radius: float | None = None, key=None,
                alpha: float = 0.01, rule: str = "direction", start=None,
-               on_arrival: str = "plan"):
+               on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop through ``waypoints`` (``[k, P]`` points of the position plane).
         Returns ``(records, arrived)``, arrived = every waypoint reached in order within
         ``radius`` (default the env's eval radius). After the last waypoint the planner
         plans on to it (``on_arrival="plan"``) or, as Algorithm 2's ``while not arrived``
         checked at every step, rests while within the radius and plans again only if the
-        body leaves it (``"stop"``: a momentum body coasts to rest there)."""
+        body leaves it (``"stop"``: a momentum body coasts to rest there). ``approach`` > 0
+        rests on the way in whenever the last step moved more than ``approach`` times the
+        distance left (``planning.follow_waypoints``). ``on_arrival`` and ``approach``
+        default to the env's eval protocol's."""
         if rule not in ATTENTION_RULES:
             raise InputError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
-        radius = self.spec.protocol.radius if radius is None else radius
-        check_run_args(steps=max_steps, alpha=alpha, radius=radius)
+        proto = self.spec.protocol
+        radius = proto.radius if radius is None else radius
+        on_arrival = proto.on_arrival if on_arrival is None else on_arrival
+        approach = proto.approach if approach is None else approach
+        check_run_args(steps=max_steps, alpha=alpha, radius=radius, approach=approach)
         if not self.spec.can_plan:
             raise InputError(f"{self.spec.name} with features {self.spec.feature!r} cannot "
                              "plan to goals: its features do not hold the position")
@@ -114,18 +120,19 @@ class Agent:
                              "skill by rolling each out (Agent.best_skill)")
         wps = self.spec.check_points(waypoints, "waypoint")
         recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
-                                      float(radius), rule, key, start, on_arrival=on_arrival)
+                                      float(radius), rule, key, start, on_arrival=on_arrival,
+                                      approach=float(approach))
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
 
     def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,
               alpha: float = 0.01, rule: str = "direction", start=None,
-              on_arrival: str = "plan"):
+              on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop to ``goal`` (a point of the position plane); ``(records,
-        arrived)``. ``on_arrival`` as for ``follow``."""
+        arrived)``. ``on_arrival`` and ``approach`` as for ``follow``."""
         g = self.spec.check_points(goal, "goal")
         if g.shape[0] != 1:
             raise InputError(f"a goal is one point, got {g.shape[0]}")
-        return self.follow(g, max_steps, radius, key, alpha, rule, start, on_arrival)
+        return self.follow(g, max_steps, radius, key, alpha, rule, start, on_arrival, approach)
 
 
 def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
@@ -136,9 +143,9 @@ def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
     return Agent(config, *params, env)
 
 
-def check_run_args(steps=None, alpha=None, radius=None) -> None:
+def check_run_args(steps=None, alpha=None, radius=None, approach=None) -> None:
     """A rollout length >= 1, an acting temperature finite and >= 0, an arrival radius
-    finite and > 0; else a one-line ``InputError``."""
+    finite and > 0, an approach gain finite and >= 0; else a one-line ``InputError``."""
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
                               or steps < 1):
         raise InputError(f"steps must be a whole number >= 1, got {steps!r}")
@@ -149,6 +156,10 @@ def check_run_args(steps=None, alpha=None, radius=None) -> None:
     if radius is not None and not (isinstance(radius, (int, float)) and math.isfinite(radius)
                                    and radius > 0):
         raise InputError(f"radius must be a finite number > 0, got {radius!r}")
+    if approach is not None and not (isinstance(approach, (int, float)) and not
+                                     isinstance(approach, bool) and math.isfinite(approach)
+                                     and approach >= 0):
+        raise InputError(f"approach must be a finite number >= 0 (0: off), got {approach!r}")
 
 
 def load(run_dir: str) -> Agent:

@@ -112,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="after arrival the planner plans on to the goal (plan, the env's "
                    "protocol default) or, as Algorithm 2's while-not-arrived, rests while "
                    "within the radius (stop)")
+    e.add_argument("--approach", type=float, default=None, metavar="G",
+                   help="rest on the way in whenever the last step moved more than G times "
+                   "the distance left (0: off; default the env's protocol: 0.25 for the "
+                   "reacher, else 0)")
     e.add_argument("--out", help="JSON file to write (default RUN/eval_seed<S>.json)")
 
     pl = sub.add_parser("plan", help="steer a trained agent zero-shot to a goal or waypoints")
@@ -128,10 +132,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: greedy)")
     pl.add_argument("--rule", default="direction", help="attention rule: direction, paper, "
                     "argmax")
-    pl.add_argument("--on-arrival", choices=ON_ARRIVAL, default="plan",
+    pl.add_argument("--on-arrival", choices=ON_ARRIVAL, default=None,
                     help="after the last waypoint: plan on to it (plan) or, as Algorithm 2's "
                     "while-not-arrived, give the env's rest action while within the radius "
-                    "(stop)")
+                    "(stop); default the env's protocol (stop for the reacher, else plan)")
+    pl.add_argument("--approach", type=float, default=None, metavar="G",
+                    help="rest on the way in whenever the last step moved more than G times "
+                    "the distance left (0: off; default the env's protocol)")
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", help="write the trajectory to this JSON file")
 
@@ -238,9 +245,12 @@ def _print_eval(ev) -> None:
 
 
 def cmd_eval(args) -> int:
+    if args.approach is not None:
+        check_number("--approach", args.approach)
     agent = load(args.run)
-    protocol = None if args.on_arrival is None else \
-        agent.spec.protocol.replace(on_arrival=args.on_arrival)
+    changes = {k: v for k, v in (("on_arrival", args.on_arrival),
+                                 ("approach", args.approach)) if v is not None}
+    protocol = agent.spec.protocol.replace(**changes) if changes else None
     ev = evaluate(agent, seed=args.seed, protocol=protocol)
     out = args.out or os.path.join(args.run, f"eval_seed{args.seed}.json")
     write_json(out, ev)
@@ -254,6 +264,8 @@ def cmd_plan(args) -> int:
     check_number("--alpha", args.alpha)
     if args.radius is not None:
         check_number("--radius", args.radius, positive=True)
+    if args.approach is not None:
+        check_number("--approach", args.approach)
     check_rule(args.rule)
     wps = [parse_point(args.goal)] if args.goal else parse_waypoints(args.waypoints)
     start = parse_vector(args.start, "start") if args.start else None
@@ -262,7 +274,8 @@ def cmd_plan(args) -> int:
     radius = agent.spec.protocol.radius if args.radius is None else args.radius
     recs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=radius,
                                  key=jax.random.PRNGKey(args.seed), alpha=args.alpha,
-                                 rule=args.rule, start=start, on_arrival=args.on_arrival)
+                                 rule=args.rule, start=start, on_arrival=args.on_arrival,
+                                 approach=args.approach)
     pos = np.asarray(recs["pos"])  # the env's position plane
     d = np.linalg.norm(pos[:, None] - np.asarray(wps, np.float32)[None], axis=-1)
     res = {"arrived": arrived, "final_position": pos[-1].round(4).tolist(),

@@ -103,14 +103,14 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
             return best_of_k(agent, goals[:, 0], p, d["k_plan"])
         recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
                                       p.rule, d["k_plan"], random=random,
-                                      on_arrival=p.on_arrival)
+                                      on_arrival=p.on_arrival, approach=p.approach)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
         res["goal_rule"] = "planner"
         if tours:
             _, t_reached = batched.plans(agent, d["tour_goals"], p.tour_steps, p.plan_alpha,
                                          p.radius, p.rule, d["k_tour_run"], random=random,
-                                         on_arrival=p.on_arrival)
+                                         on_arrival=p.on_arrival, approach=p.approach)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
         return res
 

@@ -108,7 +108,7 @@ def random_action(env, key) -> jax.Array:
 
 def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
                      alpha: float = 0.01, rule: str = "direction", start=None,
-                     random: bool = False, stop=False):
+                     random: bool = False, stop=False, approach=0.0):
     """Closed-loop planning along ``waypoints`` ``[k, P]`` (a goal is ``k = 1``).
 
     The target switches to the next waypoint once within ``radius`` of the current one.
@@ -117,16 +117,19 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
     True): while within ``radius`` of the last waypoint the body gets the env's rest
     action (``spec.rest_action``: all zeros, no thrust or turn, by default; the reacher's
     brakes its joints), and should it coast or fall out
-    of the radius the planner takes over again. Returns ``(records, reached [k]
-    first-arrival step or -1)``; ``random`` acts uniformly at random instead (the chance
-    level); ``alpha``, ``radius``, ``random`` and ``stop`` may be traced scalars."""
+    of the radius the planner takes over again. ``approach`` > 0 slows a body with
+    momentum on its way in (``_approaching``): the rest action replaces the planner's
+    whenever the last step moved the position by more than ``approach`` times the
+    distance left to the target. Returns ``(records, reached [k] first-arrival step or
+    -1)``; ``random`` acts uniformly at random instead (the chance level); ``alpha``,
+    ``radius``, ``random``, ``stop`` and ``approach`` may be traced scalars."""
     k = waypoints.shape[0]
     k0, key = jax.random.split(key)
     state = pol.env.reset_at(k0, start)
     spec = pol.spec
 
     def body(carry, kk):
-        state, i, reached, t = carry
+        state, i, reached, t, before = carry
         pos = spec.position(state)
         hit = jnp.linalg.norm(pos - waypoints[i]) < radius
         reached = jnp.where(hit & (reached[i] < 0), reached.at[i].set(t), reached)
@@ -141,16 +144,29 @@ def follow_waypoints(pol: Policy, waypoints, max_steps: int, radius: float, key,
             action = pol.act(state.obs, w, kk, alpha)
             if random is not False:  # a traced flag
                 action = jnp.where(random, random_action(pol.env, kk), action)
+        rest = _approaching(pos, before, waypoints[i], approach)
         if stop is not False:  # Algorithm 2: no planning while arrived
-            action = jnp.where(stop & at_last, spec.rest_action(state, action), action)
-        return (pol.env.step(state, action), i, reached, t + 1), _record(pol, state)
+            rest = rest | (stop & at_last)
+        action = jnp.where(rest, spec.rest_action(state, action), action)
+        return (pol.env.step(state, action), i, reached, t + 1, pos), _record(pol, state)
 
-    init = (state, jnp.zeros((), jnp.int32), -jnp.ones((k,), jnp.int32), jnp.zeros((), jnp.int32))
-    (last, i, reached, t), recs = jax.lax.scan(body, init, jax.random.split(key, max_steps))
+    pos0 = spec.position(state)
+    init = (state, jnp.zeros((), jnp.int32), -jnp.ones((k,), jnp.int32), jnp.zeros((), jnp.int32),
+            pos0)
+    (last, i, reached, t, _), recs = jax.lax.scan(body, init, jax.random.split(key, max_steps))
     # the last state may arrive too
     hit = jnp.linalg.norm(spec.position(last) - waypoints[i]) < radius
     reached = jnp.where(hit & (reached[i] < 0), reached.at[i].set(t), reached)
     return _stack(recs, _record(pol, last)), reached
+
+
+def _approaching(pos, before, target, approach) -> jax.Array:
+    """Whether to rest on the way in: the last step (``before`` to ``pos``) moved more than
+    ``approach`` times the distance left to ``target``, so that the body's speed falls
+    with the distance (a step of 0.14 against an arrival radius of 0.02 passes through it
+    between two steps, and cannot stop inside it). Never where ``approach`` is 0."""
+    moved = jnp.linalg.norm(pos - before)
+    return (approach > 0) & (moved > approach * jnp.linalg.norm(pos - target))
 
 
 def make_policy(env, nets, policy_params, enc_params) -> Policy:

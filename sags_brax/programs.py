@@ -233,11 +233,12 @@ class EvalKernels:
             return jax.vmap(lambda w_, k, s: skill_rollout(p, w_, steps, k, alpha, s, random))(
                 w, jax.random.split(key, w.shape[0]), starts)
 
-        def plans(pp, ep, wps, key, starts, radius, alpha, random, stop, max_steps, rule):
+        def plans(pp, ep, wps, key, starts, radius, alpha, random, stop, approach, max_steps,
+                  rule):
             count("plans")
             p = ref.policy(pp, ep)
             return jax.vmap(lambda g, k, s: follow_waypoints(p, g, max_steps, radius, k, alpha,
-                                                             rule, s, random, stop))(
+                                                             rule, s, random, stop, approach))(
                 wps, jax.random.split(key, wps.shape[0]), starts)
 
         def field(pp, ep, pts):

@@ -98,3 +98,20 @@ def test_on_arrival_stop_rests_after_the_last_waypoint_plan_goes_on():
                               start=jnp.zeros(3), stop=True)
     assert list(np.asarray(rr)) == [3, 13]
     np.testing.assert_allclose(np.asarray(rt["pos"][13:, 0]), 0.26, atol=1e-6)
+
+
+def test_approach_rests_when_a_step_is_long_for_the_distance_left():
+    """``approach`` g: rest whenever the last step moved more than g times the distance
+    left. The always-forward policy on x moves 0.02 a step; with g = 0.4 it rests once
+    within 0.05 of x = 0.3 (from x = 0.26 at step 13), then alternates a step and a rest:
+    at 0.30 at step 17 instead of 15, where it rests again. g = 0 changes nothing."""
+    env = Amoeba()
+    pol = Policy(env, lambda obs, w, key, t: jnp.array([1.0, 0.0]), lambda f: f[..., :2])
+    goal = jnp.array([[0.3, 0.0]])
+    run = jax.jit(lambda g: follow_waypoints(pol, goal, 20, 0.005, jax.random.PRNGKey(0), 0.0,
+                                             start=jnp.zeros(3), approach=g))
+    (ra, reached_a), (r0, reached_0) = run(jnp.float32(0.4)), run(jnp.float32(0.0))
+    assert int(reached_0[0]) == 15 and int(reached_a[0]) == 17
+    np.testing.assert_allclose(np.asarray(r0["pos"][:, 0]), 0.02 * np.arange(21), atol=1e-6)
+    x = 0.02 * np.array(list(range(14)) + [13, 14, 14, 15, 15, 16, 16])
+    np.testing.assert_allclose(np.asarray(ra["pos"][:, 0]), x, atol=1e-6)

@@ -175,6 +175,7 @@ def test_short_reacher_run_evaluates_with_chance_rows_and_films(tmp_path):
     ev = json.load(open(f"{out}/eval.json"))
     assert ev["env"] == "reacher" and ev["protocol"]["radius"] == 0.02
     assert ev["protocol"]["on_arrival"] == "stop" and ev["protocol"]["goal_steps"] == 50
+    assert ev["protocol"]["approach"] == 0.25
     for row in (ev, ev["random_policy"], ev["untrained"]):
         assert 0.0 <= row["goal_end"] <= row["goal_hit"] <= 1.0
         assert 0 < row["coverage_cells"] <= 373

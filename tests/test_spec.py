@@ -185,6 +185,9 @@ def test_3d_unbounded_env_trains_plans_and_evaluates():
     recs, arrived = agent.reach([0.3, -0.2, 0.4], max_steps=25, radius=0.2)
     assert recs["pos"].shape == (26, 3) and recs["feat"].shape == (26, 3)
     assert isinstance(arrived, bool)
+    for bad in (-0.5, float("nan"), True):
+        with pytest.raises(InputError, match=r"approach must be a finite number >= 0 \(0: off\)"):
+            agent.reach([0.3, -0.2, 0.4], max_steps=25, approach=bad)
     ev = evaluate(agent, seed=1)
     assert ev["env"] == "point3d" and len(ev["position_min"]) == 3
     assert 1 <= ev["coverage_cells"] == ev["coverage"]  # unbounded: a count

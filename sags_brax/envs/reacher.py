@@ -13,8 +13,9 @@ the second; ``SuiteEnv``) with what SAGS needs of an arm:
   it are refused, coverage counts the cells of 0.02 that meet it.
 - The eval is the env's own task (``PROTOCOL``): targets drawn as Brax draws them
   (uniform angle, radius 0.2 * U(0, 1)), 50 steps per target (Brax's episode), arrival
-  within 0.02, and Algorithm 2's stop on arrival (the arm has momentum: the planner gives
-  zero torque while the fingertip is within the radius). The figure that matters is
+  within 0.02, and Algorithm 2's stop on arrival (the arm has momentum: it brakes while
+  the fingertip is within the radius, and on the way in whenever its last step was more
+  than a quarter of the distance left: ``approach``). The figure that matters is
   ``goal_end``: random torques sweep the fingertip through most of the disc, so ever
   passing within 0.02 (``goal_hit``) is high by chance.
 - Starts: ``reset_at(start)`` sets the two joint angles (default 0: the arm straight along
@@ -41,8 +42,12 @@ REACH = 0.21  # the fingertip's farthest distance from the root: 0.1 + 0.11
 BRAKE = 20.0  # the rest action's damping, N m s / rad (``ReacherEnv._brake``)
 JOINT1_RANGE = 3.0  # the elbow's limit in Brax's reacher.xml (the shoulder turns freely)
 
+# The planner's temperature and approach gain were measured on one trained run
+# (docs/reacher.md, "The planner on the arm"): greedy (plan_alpha 0) the planner stalls
+# where the Q-values' action gaps are below 1 in 190, and without slowing on the way in
+# (approach 0) the fast arm passes through the radius between two steps.
 PROTOCOL = EvalProtocol(goals=50, goal_distance=(0.0, 0.2), goal_steps=50, radius=0.02,
-                        plan_alpha=0.0, on_arrival="stop", coverage_skills=64,
+                        plan_alpha=1.0, on_arrival="stop", approach=0.25, coverage_skills=64,
                         coverage_steps=50, coverage_alpha=0.0, cell=0.02, tours=10,
                         tour_waypoints=3, tour_steps=150)
 

@@ -65,7 +65,9 @@ class EvalProtocol:
     arrival (``on_arrival``) the planner goes on planning to the goal (``plan``, so
     ``goal_end`` asks the body to stay there under the planner) or, as Algorithm 2's
     ``while not arrived``, gives the env's rest action while the body is within the
-    radius (``stop``).
+    radius (``stop``). ``approach`` > 0 (bodies with momentum) rests on the way in too,
+    whenever the last step moved more than ``approach`` times the distance left
+    (``planning.follow_waypoints``), so that the body slows as it nears the goal.
     Coverage: ``coverage_skills`` random skills rolled out ``coverage_steps`` steps at
     ``coverage_alpha`` (0: deterministic), cells of side ``cell`` of the position plane.
     """
@@ -78,6 +80,7 @@ class EvalProtocol:
     plan_alpha: float = 0.01
     rule: str = "direction"
     on_arrival: str = "plan"
+    approach: float = 0.0
     coverage_skills: int = 64
     coverage_steps: int = 200
     coverage_alpha: float = 0.01
