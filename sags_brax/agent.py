@@ -93,7 +93,7 @@ class Agent:
         return {k: v[0] for k, v in recs.items()}
 
     def follow(self, waypoints, max_steps: int = 400, radius: float | None = None, key=None,
-               alpha: float = 0.01, rule: str = "direction", start=None,
+               alpha: float | None = None, rule: str = "direction", start=None,
                on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop through ``waypoints`` (``[k, P]`` points of the position plane).
         Returns ``(records, arrived)``, arrived = every waypoint reached in order within
@@ -102,13 +102,14 @@ class Agent:
         checked at every step, rests while within the radius and plans again only if the
         body leaves it (``"stop"``: a momentum body coasts to rest there). ``approach`` > 0
         rests on the way in whenever the last step moved more than ``approach`` times the
-        distance left (``planning.follow_waypoints``). ``on_arrival`` and ``approach``
-        default to the env's eval protocol's."""
+        distance left (``planning.follow_waypoints``). ``alpha`` (the acting temperature),
+        ``on_arrival`` and ``approach`` default to the env's eval protocol's."""
         if rule not in ATTENTION_RULES:
             raise InputError(f"unknown attention rule {rule!r}; allowed: "
                              f"{', '.join(ATTENTION_RULES)}")
         proto = self.spec.protocol
         radius = proto.radius if radius is None else radius
+        alpha = proto.plan_alpha if alpha is None else alpha
         on_arrival = proto.on_arrival if on_arrival is None else on_arrival
         approach = proto.approach if approach is None else approach
         check_run_args(steps=max_steps, alpha=alpha, radius=radius, approach=approach)
@@ -125,10 +126,10 @@ class Agent:
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
 
     def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,
-              alpha: float = 0.01, rule: str = "direction", start=None,
+              alpha: float | None = None, rule: str = "direction", start=None,
               on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop to ``goal`` (a point of the position plane); ``(records,
-        arrived)``. ``on_arrival`` and ``approach`` as for ``follow``."""
+        arrived)``. ``alpha``, ``on_arrival`` and ``approach`` as for ``follow``."""
         g = self.spec.check_points(goal, "goal")
         if g.shape[0] != 1:
             raise InputError(f"a goal is one point, got {g.shape[0]}")

@@ -129,7 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-steps", type=int, default=400)
     pl.add_argument("--radius", type=float, default=None, help="arrival radius (default "
                     "the env's: 0.05 for Amoeba, 1 for the suite)")
-    pl.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: greedy)")
+    pl.add_argument("--alpha", type=float, default=None, help="acting temperature (0: "
+                    "greedy; default the env's protocol: 0.01 for amoeba and planar, 0 for "
+                    "the suite, 1 for the reacher)")
     pl.add_argument("--rule", default="direction", help="attention rule: direction, paper, "
                     "argmax")
     pl.add_argument("--on-arrival", choices=ON_ARRIVAL, default=None,
@@ -261,7 +263,8 @@ def cmd_eval(args) -> int:
 def cmd_plan(args) -> int:
     # every check of the flags before anything is loaded or compiled
     check_count("--max-steps", args.max_steps)
-    check_number("--alpha", args.alpha)
+    if args.alpha is not None:
+        check_number("--alpha", args.alpha)
     if args.radius is not None:
         check_number("--radius", args.radius, positive=True)
     if args.approach is not None:

@@ -13,6 +13,11 @@ space and arrival is measured in the env's position plane.
   entry is negative and would flip ``w``. It weighs dimensions with small ``|dl|`` most;
 - ``argmax``: one-hot at the largest ``log sigmoid(C * dl)``, i.e. the largest ``|dl|``
   (the exact maximiser of ``A . log sigmoid(C * dl)`` over the simplex).
+
+Beyond the paper, for bodies with momentum (``EvalProtocol.on_arrival`` and
+``approach``, per env): the rest action after arrival (Algorithm 2's ``while not
+arrived`` taken literally) and on the way in, where the body moves fast for the distance
+left (``follow_waypoints``).
 """
 
 from __future__ import annotations
