@@ -19,6 +19,7 @@ TINY = ["--iterations", "2", "--skills", "2", "--set", "num_envs=8", "--set",
         "batch_size=32", "--set", "encoder_batch_size=50"]
 
 
+@pytest.mark.slow  # 79 s
 def test_compare_end_to_end(tmp_path, capsys):
     out, report = str(tmp_path / "runs"), str(tmp_path / "res" / "COMPARE.md")
     code = main(["compare", "--env", "amoeba", "--seeds", "1", "--out", out, "--report",

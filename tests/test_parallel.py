@@ -60,6 +60,7 @@ def _env(devices=None):
     return env
 
 
+@pytest.mark.slow  # 78 s; two processes on loopback stay fast
 def test_two_host_devices_match_one():
     res = subprocess.run([sys.executable, "-c", TWO_DEVICES, json.dumps(TINY), json.dumps(KEYS)],
                          env=_env(2), capture_output=True, text=True, timeout=600, cwd=ROOT)

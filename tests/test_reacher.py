@@ -154,6 +154,7 @@ def test_point_features_by_name_and_bad_names():
     assert Config.for_env("ant", encoder_features="torso.xyz").encoder_features == "torso.xyz"
 
 
+@pytest.mark.slow  # 48 s
 def test_pusher_arm_tip_is_brax_observation():
     """A 3-D point: pusher's ``tips_arm`` against Brax's observation entries 14:17."""
     env = sags_brax.make("pusher", features="tips_arm.xyz")

@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 # A tiny run whose stopping rule (Amoeba's, checked every 2 iterations from 4 on, passing
 # once goal_hit >= 0: at the first check) fires at iteration 4 of a ceiling of 10. With
 # ``hang``, the final eval writes a marker and waits to be killed.
@@ -61,6 +63,7 @@ def _read(path: str) -> dict:
         return json.load(fh)
 
 
+@pytest.mark.slow  # 39 s; resuming after SIGKILL stays fast
 def test_resume_after_the_stop_fired_ends_as_the_uninterrupted_run(tmp_path):
     straight, killed = str(tmp_path / "straight"), str(tmp_path / "killed")
     _finish(_run(straight, "run"))

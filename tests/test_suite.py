@@ -22,7 +22,8 @@ def jitted(name: str):
 
 
 @pytest.mark.parametrize("name,feat,pos", [
-    ("ant", 2, 2), ("halfcheetah", 1, 1), ("humanoid", 2, 2)])
+    ("ant", 2, 2), ("halfcheetah", 1, 1),
+    pytest.param("humanoid", 2, 2, marks=pytest.mark.slow)])  # humanoid: 48 s
 def test_suite_env_resets_and_steps(name, feat, pos):
     env, reset, step = jitted(name)
     spec = env.spec
@@ -121,6 +122,7 @@ def ant_agent(ant_run):
     return sags_brax.load(ant_run)
 
 
+@pytest.mark.slow  # the Ant run: 112 s with its fixture
 def test_short_sags_run_on_ant_writes_a_loadable_run(ant_agent, eval_records):
     from sags_brax import programs
 
@@ -152,6 +154,7 @@ def test_short_sags_run_on_ant_writes_a_loadable_run(ant_agent, eval_records):
     assert programs.eval_kernels(loaded).traces == {"rollouts": 1, "plans": 1}
 
 
+@pytest.mark.slow  # shares the Ant run
 def test_render_suite_agent_video(gl, ant_run, ant_agent, tmp_path, capsys):
     """Two random skills and a goal at 2,0 of the ant run are filmed into a video whose
     frames change and are not blank; then the same through ``sags-brax render`` on the
@@ -183,6 +186,7 @@ def test_render_suite_agent_video(gl, ant_run, ant_agent, tmp_path, capsys):
     assert rc == 2 and len(err.splitlines()) == 1 and "expected x,y (2 numbers) for ant" in err
 
 
+@pytest.mark.slow  # shares the Ant run
 def test_path_figures_of_an_unbounded_suite_agent(ant_agent, tmp_path):
     """The ant run (no arena: limits from the data) draws the random-skill and skill-path
     figures, each a non-blank PNG of its size and a PDF."""

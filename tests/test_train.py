@@ -84,6 +84,7 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel, tiny_config)
                                    atol=TOL)
 
 
+@pytest.mark.slow  # 40 s
 def test_relabelling_by_batch_equals_relabelling_the_buffer(tiny_config):
     """The two relabelling passes give the updates the same rewards: after two iterations
     (the second relabels the first's episodes with a moved encoder) the Q-networks agree."""
