@@ -50,8 +50,7 @@ def sags_row(cfg, goals, seed):
     for name, random in (("SAGS zero-shot", False), ("random torques", True)):
         recs, reached = batched.plans(agent, goals[:, None], p.goal_steps, p.plan_alpha,
                                       p.radius, p.rule, jax.random.PRNGKey(seed),
-                                      random=random, on_arrival=p.on_arrival,
-                                      approach=p.approach)
+                                      random=random)
         rows[name] = goal_metrics(recs["pos"], goals, reached[:, 0], p.radius, p.goal_steps)
     rows["SAGS zero-shot"]["train_seconds"] = round(agent.metrics[-1]["wall_time"], 1)
     rows["SAGS zero-shot"]["run_seconds"] = round(wall, 1)

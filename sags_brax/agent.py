@@ -110,8 +110,6 @@ class Agent:
         proto = self.spec.protocol
         radius = proto.radius if radius is None else radius
         alpha = proto.plan_alpha if alpha is None else alpha
-        on_arrival = proto.on_arrival if on_arrival is None else on_arrival
-        approach = proto.approach if approach is None else approach
         check_run_args(steps=max_steps, alpha=alpha, radius=radius, approach=approach)
         if not self.spec.can_plan:
             raise InputError(f"{self.spec.name} with features {self.spec.feature!r} cannot "
@@ -122,7 +120,7 @@ class Agent:
         wps = self.spec.check_points(waypoints, "waypoint")
         recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
                                       float(radius), rule, key, start, on_arrival=on_arrival,
-                                      approach=float(approach))
+                                      approach=approach)
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
 
     def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,

@@ -71,14 +71,18 @@ def rollouts(agent, w, steps: int, alpha: float, key=None, start=None,
 
 def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float = 0.05,
           rule: str = "direction", key=None, start=None, random: bool = False,
-          on_arrival: str = "plan", approach: float = 0.0):
+          on_arrival: str | None = None, approach: float | None = None):
     """Closed-loop planning for each tour of ``waypoints`` ``[B, k, P]`` (a goal: k = 1).
     Returns numpy ``(records, reached [B, k])``, reached = the first-arrival step of each
     waypoint or -1. ``random``: uniformly random actions instead (the chance level).
     ``on_arrival`` (``ON_ARRIVAL``): after the last waypoint, ``plan`` on to it or
     ``stop`` (the env's rest action while within the radius: Algorithm 2's ``while not
     arrived``), one compiled kernel for both; ``approach`` > 0 rests on the way in when
-    moving fast for the distance left (``planning.follow_waypoints``)."""
+    moving fast for the distance left (``planning.follow_waypoints``). Both default to
+    the env's eval protocol's."""
+    proto = agent.env.spec.protocol
+    on_arrival = proto.on_arrival if on_arrival is None else on_arrival
+    approach = proto.approach if approach is None else approach
     if on_arrival not in ON_ARRIVAL:
         raise InputError(f"unknown on_arrival {on_arrival!r}; allowed: {', '.join(ON_ARRIVAL)}")
     wps = jnp.asarray(waypoints, jnp.float32)

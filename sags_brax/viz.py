@@ -429,8 +429,7 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
     tg = default_targets(spec, seed) if targets is None else spec.check_points(targets,
                                                                                "target")
     recs, reached = batched.plans(agent, tg[:, None], max_steps, alpha, radius, rule,
-                                  jax.random.PRNGKey(seed), on_arrival=proto.on_arrival,
-                                  approach=proto.approach)
+                                  jax.random.PRNGKey(seed))
     pos = recs["pos"]
     fig = _figure(*SIZES["planning"])
     ax = fig.subplots()
@@ -464,8 +463,7 @@ def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
     wp = default_waypoints(spec) if waypoints is None else spec.check_points(waypoints,
                                                                              "waypoint")
     recs, reached = batched.plans(agent, wp[None], max_steps, alpha, radius, rule,
-                                  jax.random.PRNGKey(seed), on_arrival=spec.protocol.on_arrival,
-                                  approach=spec.protocol.approach)
+                                  jax.random.PRNGKey(seed))
     pos, reached = recs["pos"][0], reached[0]
     xs, ys = _xy(pos)
     xy = np.stack([xs, ys], axis=-1)
