@@ -56,6 +56,7 @@ def checkpointed(run_dir):
                                                 names) if m)
 
 
+@pytest.mark.slow  # 41 s; the time budget's stop and resume stays fast
 def test_resume_after_sigkill_matches_uninterrupted(tmp_path, tiny_config):
     # an iteration here takes some 25 ms (2 cores): the kill, sent within some 10 ms of the
     # first checkpoint (iteration 4), lands with some 95 iterations (2 s) still to go

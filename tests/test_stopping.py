@@ -99,6 +99,7 @@ def _passing_at(need: dict):
     return fake, calls
 
 
+@pytest.mark.slow  # 47 s; test_real_validation_runs_on_a_trained_agent stays fast
 def test_sweep_members_stop_where_their_rule_passes(tmp_path, monkeypatch, tiny_config):
     """Each member stops at its own first passing check and keeps that state while the
     others go on; the program ends when the last has stopped or at the ceiling."""

@@ -22,8 +22,8 @@ def jitted(name: str):
 
 
 @pytest.mark.parametrize("name,feat,pos", [
-    ("ant", 2, 2), ("halfcheetah", 1, 1),
-    pytest.param("humanoid", 2, 2, marks=pytest.mark.slow)])  # humanoid: 48 s
+    pytest.param("ant", 2, 2, marks=pytest.mark.slow), ("halfcheetah", 1, 1),
+    pytest.param("humanoid", 2, 2, marks=pytest.mark.slow)])  # ant 39 s, humanoid 48 s
 def test_suite_env_resets_and_steps(name, feat, pos):
     env, reset, step = jitted(name)
     spec = env.spec
