@@ -63,7 +63,7 @@ def _read(path: str) -> dict:
         return json.load(fh)
 
 
-@pytest.mark.slow  # 39 s; resuming after SIGKILL stays fast
+@pytest.mark.slow  # 39 s; test_runs' time-budget stop and resume stays fast
 def test_resume_after_the_stop_fired_ends_as_the_uninterrupted_run(tmp_path):
     straight, killed = str(tmp_path / "straight"), str(tmp_path / "killed")
     _finish(_run(straight, "run"))

@@ -137,7 +137,7 @@ def test_fewer_members_go_on_in_a_smaller_program():
     assert _fewer([], 8, 1) is None
 
 
-@pytest.mark.slow  # 44 s; the other sweep-stop test stays fast
+@pytest.mark.slow  # 44 s; test_real_validation_runs_on_a_trained_agent stays fast
 def test_a_sweep_goes_on_with_its_live_members_alone(tmp_path, monkeypatch, tiny_config):
     """Once a sweep's members still going fit one a device, the program is rebuilt for
     them alone; a member that goes on trains as it would have in the whole program (float
