@@ -3,8 +3,8 @@ limit, measured in one run.
 
     python benchmarks/bench_profile.py [--config author|default] [--repeats 5]
 
-Parts of one iteration, through the step's own phases (``step.phases``, each jitted
-alone, timed after compile, median of ``--repeats``): the random draws, the collection
+Parts of one iteration, through the step's own phases (``sags_brax.train``'s functions,
+each jitted alone, timed after compile, median of ``--repeats``): the random draws, the collection
 (the env and the policy, ``num_envs`` episodes, with the relabelling of the buffer by the
 encoder), the policy update loop (``q_updates`` soft-Q steps in one ``lax.scan``; it and
 the bare chain below alternate, loop, chain, loop, ...), the encoder updates, and the
@@ -27,7 +27,7 @@ import time
 import jax
 
 from sags_brax.config import Config, author_config
-from sags_brax.train import make_train
+from sags_brax.train import init, make_trainer, step, update_encoder, update_policy
 
 
 def timed(f, *args, repeats: int):
@@ -133,29 +133,27 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args()
     cfg = author_config() if args.config == "author" else Config()
-    init, step = make_train(cfg)
-    state = jax.jit(init)(jax.random.PRNGKey(0))
-    jstep = jax.jit(step)
+    tr, hp = make_trainer(cfg), cfg.hyper()
+    state = jax.jit(lambda k: init(tr, k, hp))(jax.random.PRNGKey(0))
+    jstep = jax.jit(lambda s: step(tr, s, hp))
     for _ in range(3):  # fill the buffer a little
         state, _ = jstep(state)
 
-    # the parts: the step's own phases, each a program of its own
-    ph = step.phases
+    # the parts: the step's own phases (sags_brax.train), each a program of its own
     key = jax.random.PRNGKey(1)
     t_step = timed(lambda s: jstep(s)[1], state, repeats=args.repeats)
-    draw = jax.jit(ph.draw)
-    collect = jax.jit(lambda s, d: ph.collect(s, None, d))
+    draw = jax.jit(lambda k: draw(tr, k))
+    collect = jax.jit(lambda s, d: collect(tr, s, d, hp))
     draws = draw(state.key)
     col = collect(state, draws)
     t_draw = timed(draw, state.key, repeats=args.repeats)
     t_col = timed(collect, state, draws, repeats=args.repeats)
-    t_enc = timed(jax.jit(lambda e, o, f, a, c, k: ph.enc(e, o, f, a, c, k, None)[0]),
-                  state.enc_params, state.enc_opt, col.feat, col.a, col.c, key,
-                  repeats=args.repeats)
+    t_enc = timed(jax.jit(lambda e, o, ep, k: update_encoder(tr, e, o, ep, k, hp)[0]),
+                  state.enc_params, state.enc_opt, col.episodes, key, repeats=args.repeats)
     # both compiled once, ahead: the programs timed are the ones whose products are counted
     upd_args = (col.agent, col.buffer, state.enc_params, key)
-    updates = jax.jit(lambda agent, buffer, enc, k: ph.q(agent, buffer, enc, k, None)[0]
-                      ).lower(*upd_args).compile()
+    updates = jax.jit(lambda agent, buffer, enc, k: update_policy(
+        tr, agent, buffer, enc, k, hp)[0]).lower(*upd_args).compile()
     sizes = update_sizes(cfg)
     chain, chain_args = bare_chain(sizes, cfg.batch_size, cfg.q_updates)
     chain = chain.lower(*chain_args).compile()

@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     warnings.simplefilter("ignore")
     import sags_brax
-    from sags_brax.compare import source_commit
+    from sags_brax.provenance import source_commit
 
     cfg = sags_brax.Config.for_env("reacher", seed=args.seed,
                                    **({} if args.iterations is None else

@@ -8,7 +8,7 @@ Quick start::
     ant = sags_brax.train(sags_brax.Config.for_env("ant"), out="runs/ant")
     names, agents = sags_brax.sweep(sags_brax.Config(), "runs/s", seeds=8)  # one program
     d = sags_brax.train(sags_brax.Config(method="diayn"))  # or "metra": same harness
-    result = sags_brax.compare("amoeba", "runs/compare")   # results/COMPARE.md
+    result = sags_brax.compare("amoeba", "runs/compare")   # runs/compare/COMPARE.md
 """
 
 import contextlib as _contextlib
@@ -32,8 +32,10 @@ from sags_brax.compare import compare  # noqa: E402
 from sags_brax.config import Config  # noqa: E402
 from sags_brax.envs import make  # noqa: E402
 from sags_brax.evaluation import evaluate  # noqa: E402
+from sags_brax.report import report  # noqa: E402
 from sags_brax.runner import train  # noqa: E402
 from sags_brax.sweep import sweep  # noqa: E402
 
-__all__ = ["Agent", "Config", "compare", "envs", "evaluate", "load", "make", "sweep", "train"]
+__all__ = ["Agent", "Config", "compare", "envs", "evaluate", "load", "make", "report", "sweep",
+           "train"]
 __version__ = "0.1.0"

@@ -59,12 +59,22 @@ class Agent:
         each of the method's ``basis_skills`` (DIAYN's K one-hots; ``+-e_i`` for the others)
         for ``steps`` steps from ``start`` and return ``(w, records)`` of the one that ends
         nearest ``goal``."""
-        g = self.spec.check_points(goal, "goal")[0]
+        g = self.spec.check_points(goal, "goal")
         check_run_args(steps=steps, alpha=alpha)
+        ws, best, recs = self.nearest_skills(g, int(steps), float(alpha), key, start)
+        return ws[best[0]], {k: v[best[0]] for k, v in recs.items()}
+
+    def nearest_skills(self, goals: np.ndarray, steps: int, alpha: float, key=None,
+                       start=None):
+        """Each of the method's ``basis_skills`` rolled out once for ``steps`` steps, and
+        for each goal ``[G, P]`` the index of the one that ends nearest it: ``(ws [K, n],
+        best [G], records [K, ...])`` (arguments as checked by ``best_skill``)."""
         ws = self.method.basis_skills(self.skills)
-        recs = batched.rollouts(self, ws, int(steps), float(alpha), key, start)
-        best = int(np.argmin(np.linalg.norm(recs["pos"][:, -1] - g, axis=-1)))
-        return ws[best], {k: v[best] for k, v in recs.items()}
+        recs = batched.rollouts(self, ws, steps, alpha, key, start)
+        end = recs["pos"][:, -1]                                             # [K, P]
+        best = np.argmin(np.linalg.norm(end[None] - np.asarray(goals)[:, None], axis=-1),
+                         axis=1)
+        return ws, best, recs
 
     def policy(self, policy_params=None, enc_params=None):
         return make_policy(self.env, self.nets,

@@ -29,12 +29,13 @@ def make_env(config: Config):
 
 def make_networks(config: Config, env) -> Networks:
     return Networks(learner=make_learner(config, env),
-                    method=make_method(config))
+                    method=make_method(config, env))
 
 
-def init_networks(nets: Networks, spec, key: jax.Array, hp=None):
+def init_networks(nets: Networks, spec, key: jax.Array, hp: dict):
     """``(learner state, encoder params, rest of the key)``: the networks as initialised
-    from ``key`` (``TrainState`` init; the eval's untrained row)."""
+    from ``key`` with hyperparameters ``hp`` (``Config.hyper()``; ``TrainState`` init, the
+    eval's untrained row)."""
     kq, ke, key = jax.random.split(key, 3)
     enc_params = nets.method.init(ke, spec.feature_size)
     return nets.learner.init(kq, hp), enc_params, key

@@ -14,7 +14,7 @@ from typing import Any
 
 from sags_brax import envs
 from sags_brax.errors import InputError
-from sags_brax.methods import METHOD_DEFAULTS
+from sags_brax.methods import METHOD_DEFAULTS, REGISTRY
 
 CONFIG_VERSION = 1
 
@@ -54,9 +54,10 @@ class Config:
                              kind=str)
     terminate: bool = _f(False, "keep Brax's early termination (suite envs; off: whole "
                          "episodes)")
-    method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra "
-                     "(sags_brax.methods); only the skill prior, the intrinsic reward and the "
-                     "representation's objective change", choices=("sags", "diayn", "metra"))
+    method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra, or a "
+                     "probe of the learner on a fixed reward: oracle_direction, "
+                     "oracle_forward (sags_brax.methods); only the skill prior, the intrinsic "
+                     "reward and the representation's objective change")
     agent: str = _f("auto", "policy learner: soft_q (discrete action table), sac "
                     "(continuous), auto = by the env's action space",
                     choices=("auto", "soft_q", "sac"))
@@ -141,6 +142,9 @@ class Config:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             _check_field(f, getattr(self, f.name))
+        if self.method not in REGISTRY:
+            raise ConfigError(f"method: {self.method!r} is not allowed; allowed: "
+                              f"{', '.join(REGISTRY)}")
         if self.env not in envs.REGISTRY:
             raise ConfigError(f"env: unknown env {self.env!r}; allowed: "
                               f"{', '.join(envs.ENV_NAMES)}")

@@ -11,7 +11,9 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
   start at ``coverage_alpha`` (0: deterministic); ``coverage`` is the fraction of the
   arena's cells (bounded envs: Amoeba's 20 x 20) or the count (unbounded: METRA's metric).
 - ``displacement``: mean distance from the start at the end of those rollouts;
-  ``position_min`` / ``position_max``: the extent they reached on each position axis.
+  ``position_min`` / ``position_max``: the extent they reached on each position axis;
+  ``upright``: the fraction of their steps with the body's up axis within 60 degrees of
+  vertical (``TaskSpec.upright``; ``None`` for a body that cannot fall: Amoeba, an arm).
 - ``goal_hit`` / ``goal_end``: fraction of ``goals`` goals (uniform in the shrunk arena,
   or at ``goal_distance`` from the start) that the closed-loop planner, started fresh at
   the origin for each, comes within ``radius`` of at any step / at the last step, in
@@ -28,7 +30,8 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
 - ``waypoint_done``: fraction of waypoint tours (``tour_waypoints`` random waypoints each)
   completed (``None`` when ``tours`` is 0 or with ``evaluate(..., tours=False)``).
 - ``random_policy`` and ``untrained`` (with ``chance=True``): the same numbers for
-  uniformly random actions and for the agent at initialisation, the chance levels.
+  uniformly random actions (``goal_rule``: ``random``, no skill is chosen) and for the
+  agent at initialisation (its method's rule), the chance levels.
 """
 
 from __future__ import annotations
@@ -64,10 +67,14 @@ def goal_metrics(pos: np.ndarray, goals: np.ndarray, reached: np.ndarray, radius
             "goal_steps": float(np.mean(np.where(hit, reached, budget)))}
 
 
-def _spread(spec, pos: np.ndarray) -> dict:
-    """Coverage, mean final displacement and extent of rollouts' positions ``[B, T, P]``."""
+def _spread(spec, recs: dict) -> dict:
+    """Coverage, mean final displacement, extent and the fraction of steps upright of
+    rollouts' records (``pos`` ``[B, T, P]``, ``qpos``)."""
+    pos = recs["pos"]
     flat = pos.reshape(-1, pos.shape[-1])
+    up = spec.upright(recs["qpos"]) if "qpos" in recs else None
     return {**spec.coverage(pos),
+            "upright": None if up is None else float(np.mean(up)),
             "displacement": float(np.mean(np.linalg.norm(pos[:, -1] - pos[:, 0], axis=-1))),
             "position_min": np.round(flat.min(axis=0), 4).tolist(),
             "position_max": np.round(flat.max(axis=0), 4).tolist()}
@@ -106,7 +113,7 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
                                       on_arrival=p.on_arrival, approach=p.approach)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
         res["waypoint_done"] = None
-        res["goal_rule"] = "planner"
+        res["goal_rule"] = "random" if random else "planner"
         if tours:
             _, t_reached = batched.plans(agent, d["tour_goals"], p.tour_steps, p.plan_alpha,
                                          p.radius, p.rule, d["k_tour_run"], random=random,
@@ -122,12 +129,12 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     # eagerly, op by op: compiled as one program, the fused log sigmoid rounds otherwise
     score = method.score(d["a_lq"], d["c_lq"], lat[:, 0], lat[:, 1])
     out["log_q"] = None if score is None else float(np.mean(np.asarray(score)))
-    out.update(_spread(spec, cov["pos"]))
+    out.update(_spread(spec, cov))
     out.update(res_goals)
     if chance:
         rnd = batched.rollouts(agent, d["w_cov"], p.coverage_steps, p.coverage_alpha,
                                d["k_cov"], random=True)
-        out["random_policy"] = {**_spread(spec, rnd["pos"]), **goals_and_tours(True)}
+        out["random_policy"] = {**_spread(spec, rnd), **goals_and_tours(True)}
         out["untrained"] = _untrained(agent, seed, p, initial)
     out.update(seed=int(seed), env=spec.name, features=spec.feature, method=method.name,
                protocol=asdict(p))
@@ -178,10 +185,8 @@ def best_of_k(agent, goals: np.ndarray, protocol: EvalProtocol, key) -> dict:
     ``plan_alpha``; for each goal ``[G, P]`` keep the rollout that ends nearest it and score
     that one as a planned path (``goal_metrics``)."""
     p = protocol
-    ws = agent.method.basis_skills(agent.skills)
-    pos = batched.rollouts(agent, ws, p.goal_steps, p.plan_alpha, key)["pos"]  # [K, T+1, P]
-    best = np.argmin(np.linalg.norm(pos[None, :, -1] - goals[:, None], axis=-1), axis=1)
-    path = pos[best]                                                          # [G, T+1, P]
+    _, best, recs = agent.nearest_skills(goals, p.goal_steps, p.plan_alpha, key)
+    path = recs["pos"][best]                                                  # [G, T+1, P]
     inside = np.linalg.norm(path - goals[:, None], axis=-1) < p.radius
     reached = np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
     res = goal_metrics(path, goals, reached, p.radius, p.goal_steps)

@@ -1,11 +1,20 @@
 """What the run loop hands each iteration to: small hooks, each one concern.
 
-The loop (``sags_brax.runner.run_loop``) steps the program and calls every hook with the
-``Iteration``: the iteration's number, the program's state, and the metrics of each
-member still going. A hook reads it and acts on the members (``Member``): the guard drops
-a diverged member, the validation stops a member that meets its env's rule, the logger
-writes the metrics, the checkpointer saves, the progress bar shows. A hook may have a
-``close()``, called when the loop ends, however it ends.
+The loop (``sags_brax.runner.run_loop``) steps the program and hands the ``Iteration``
+(the iteration's number, the program's state, the metrics of each member still going) to
+the hooks in two rounds, each an observer that never changes the members:
+
+1. the deciders (``guard``, ``Validation``, ``Deadline``) read it and return what they
+   decide, a ``Decision`` per member (it diverged, it stops here and why, metrics to add);
+   the loop merges the decisions (``merge``: the same whatever the hooks' order) and
+   applies them to the members (``apply``), in one place;
+2. the recorders (``MetricsLog``, ``checkpoints``, ``ProgressBar``) read the iteration as
+   decided: the metrics of the members not dropped, with the added ones, and each
+   member's stop. They write files and show progress.
+
+Reordering the hooks of either round cannot change a run (``tests/test_runs.py``
+shuffles them). A hook may have a ``close()``, called when the loop ends, however it
+ends.
 
 Only process 0 writes: a member's ``run`` is None elsewhere (and without a directory).
 """
@@ -17,7 +26,7 @@ import math
 import os
 import sys
 import threading
-from typing import Any
+from typing import Any, NamedTuple
 
 from sags_brax import stopping
 from sags_brax.agent import Agent
@@ -55,10 +64,25 @@ class Member:
         return self.error is None and self.stopped_at is None
 
 
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    """What a decider decides of one member at one iteration."""
+
+    error: str | None = None   # it diverged: why (it is dropped: not logged, not saved)
+    stop: str | None = None    # it stops here: "rule" or "deadline"
+    metrics: dict = dataclasses.field(default_factory=dict)  # to log beside its own
+
+
+# Where two deciders stop the same member at the same iteration, the stop named first
+# is the one recorded (a rule met is a result; a deadline only a budget).
+STOPS = ("rule", "deadline")
+
+
 @dataclasses.dataclass
 class Iteration:
     """One iteration as the hooks see it: ``metrics[k]`` for each member ``k`` still going
-    (a hook that drops a member deletes its entry); ``params(k)`` its networks."""
+    (the recorders: those still going after the deciders, with their added metrics);
+    ``params(k)`` its networks."""
 
     it: int
     state: Any
@@ -86,35 +110,42 @@ def divergence(metrics: dict, iteration: int) -> str | None:
     return None
 
 
-def guard(step: Iteration) -> None:
-    """A diverged member stops being logged and checkpointed (a plain run raises
-    ``DivergenceError``); the others go on."""
-    for k in list(step.metrics):
-        why = divergence(step.metrics[k], step.it)
-        if why is None:
-            continue
-        mem = step.members[k]
-        if not step.programs.sweep:
-            raise DivergenceError(why)
-        mem.error = why
-        del step.metrics[k]
-        print(f"{mem.name}: {why}; the other members go on", file=sys.stderr)
-    if not step.metrics and all(m.stopped_at is None for m in step.members):
-        raise DivergenceError(f"training diverged at iteration {step.it} in every member")
+def guard(step: Iteration) -> dict[int, Decision]:
+    """A diverged member is dropped: not logged nor checkpointed from here (``apply``: a
+    plain run raises ``DivergenceError``); the others go on."""
+    out = {}
+    for k, m in step.metrics.items():
+        why = divergence(m, step.it)
+        if why is not None:
+            out[k] = Decision(error=why)
+    return out
 
 
-def validation(step: Iteration) -> None:
+class Validation:
     """At its env's checks (``stopping.checks_at``; not at the last iteration, where the
     run ends anyway), each going member's validation eval: ``val_*`` metrics, and the
-    member stops here if it passed."""
-    for k in list(step.metrics):
-        cfg = step.members[k].config
-        if not stopping.checks_at(cfg, step.it) or step.it >= cfg.iterations:
-            continue
-        val = stopping.validate(Agent(cfg, *step.params(k), step.programs.env))
-        step.metrics[k].update({f"val_{n}": v for n, v in val.items() if n != "passed"})
-        if val["passed"]:
-            step.members[k].stopped_at, step.members[k].stopped_by = step.it, "rule"
+    member stops here if it passed. With ``warm`` (an ``Agent``), the eval's kernels are
+    compiled on a thread beside the training first (``EvalWarmUp``), and the first check
+    waits for it."""
+
+    def __init__(self, warm: Agent | None = None):
+        self.warm = EvalWarmUp(warm) if warm is not None else None
+
+    def __call__(self, step: Iteration) -> dict[int, Decision]:
+        out = {}
+        for k in step.metrics:
+            cfg = step.members[k].config
+            if not stopping.checks_at(cfg, step.it) or step.it >= cfg.iterations:
+                continue
+            self.close()  # the kernels the check uses are ready
+            val = stopping.validate(Agent(cfg, *step.params(k), step.programs.env))
+            out[k] = Decision(stop="rule" if val["passed"] else None,
+                              metrics={f"val_{n}": v for n, v in val.items() if n != "passed"})
+        return out
+
+    def close(self) -> None:
+        if self.warm is not None:
+            self.warm.close()
 
 
 class Deadline:
@@ -126,12 +157,46 @@ class Deadline:
     def __init__(self, seconds: float):
         self.seconds = float(seconds)
 
-    def __call__(self, step: Iteration) -> None:
+    def __call__(self, step: Iteration) -> dict[int, Decision]:
         if step.wall < self.seconds:
-            return
-        for k in step.metrics:
-            if step.members[k].stopped_at is None:
-                step.members[k].stopped_at, step.members[k].stopped_by = step.it, "deadline"
+            return {}
+        return {k: Decision(stop="deadline") for k in step.metrics}
+
+
+def merge(decisions: list[dict[int, Decision]]) -> dict[int, Decision]:
+    """The deciders' decisions as one per member, whatever their order: an error wins
+    (the first in sorted order where two say why), then the stop first in ``STOPS``; the
+    added metrics are united (each decider adds its own names)."""
+    out: dict[int, Decision] = {}
+    for k in sorted({k for d in decisions for k in d}):
+        mine = [d[k] for d in decisions if k in d]
+        errors = sorted(x.error for x in mine if x.error is not None)
+        stops = sorted((x.stop for x in mine if x.stop is not None), key=STOPS.index)
+        metrics = {n: v for x in mine for n, v in x.metrics.items()}
+        out[k] = Decision(error=errors[0] if errors else None,
+                          stop=stops[0] if stops else None, metrics=metrics)
+    return out
+
+
+def apply(step: Iteration, decided: dict[int, Decision]) -> Iteration:
+    """Apply the merged decisions to the members, in one place, and return the iteration
+    as the recorders see it. A plain run that diverged raises ``DivergenceError``, and so
+    does a sweep once every member has."""
+    metrics = {}
+    for k, m in step.metrics.items():
+        mem, d = step.members[k], decided.get(k, Decision())
+        if d.error is not None:
+            if not step.programs.sweep:
+                raise DivergenceError(d.error)
+            mem.error = d.error
+            print(f"{mem.name}: {d.error}; the other members go on", file=sys.stderr)
+            continue
+        if d.stop is not None:
+            mem.stopped_at, mem.stopped_by = step.it, d.stop
+        metrics[k] = {**m, **d.metrics}
+    if not metrics and all(m.stopped_at is None for m in step.members):
+        raise DivergenceError(f"training diverged at iteration {step.it} in every member")
+    return dataclasses.replace(step, metrics=metrics)
 
 
 class MetricsLog:
@@ -220,7 +285,7 @@ class ProgressBar:
         self.bar.close()
 
 
-class EvalWarmUp:
+class EvalWarmUp:  # Validation's helper
     """The eval's kernels compiled before the run's checks need them: an eval of the
     untrained ``agent`` (goals, tours, coverage; no chance rows, which use the same
     kernels) fills the kernel caches (``programs.eval_kernels``) that the checks and the
@@ -230,7 +295,7 @@ class EvalWarmUp:
     is kept, and it draws none of the run's random numbers."""
 
     def __init__(self, agent: Agent):
-        self.config, self.thread = agent.config, None
+        self.thread = None
         if os.environ.get("SAGS_BRAX_WARM_EVAL", "1") == "0":
             evaluate(agent, seed=0, chance=False)
         else:
@@ -239,23 +304,25 @@ class EvalWarmUp:
                                            name="sags-warm-eval", daemon=True)
             self.thread.start()
 
-    def __call__(self, step: Iteration) -> None:
-        if self.thread is not None and stopping.checks_at(self.config, step.it):
-            self.close()
-
     def close(self) -> None:
         if self.thread is not None:
             self.thread.join()
             self.thread = None
 
 
+class Hooks(NamedTuple):
+    deciders: list   # (Iteration) -> {member: Decision}
+    recorders: list  # (Iteration as decided) -> None
+
+
 def default_hooks(members: list[Member], start: int, progress: bool,
-                  checks: bool = True, max_seconds: float | None = None) -> list:
-    """The run's hooks, in order: guard, validation (with ``checks``), the deadline (with
-    ``max_seconds``), log, checkpoints, progress."""
-    hooks = [guard, *([validation] if checks else []),
-             *([Deadline(max_seconds)] if max_seconds is not None else []),
-             MetricsLog(members), checkpoints]
-    if progress:
-        hooks.append(ProgressBar(members, start))
-    return hooks
+                  checks: bool = True, max_seconds: float | None = None,
+                  warm: Agent | None = None) -> Hooks:
+    """The run's hooks: the guard, the validation (with ``checks``; ``warm``: the agent
+    whose eval compiles the checks' kernels ahead) and the deadline (with
+    ``max_seconds``) decide; the log, the checkpoints and the progress bar record."""
+    deciders = [guard, *([Validation(warm)] if checks else []),
+                *([Deadline(max_seconds)] if max_seconds is not None else [])]
+    recorders = [MetricsLog(members), checkpoints,
+                 *([ProgressBar(members, start)] if progress else [])]
+    return Hooks(deciders, recorders)

@@ -8,6 +8,7 @@ from typing import Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import optax
 
 
 def elu(x: jax.Array) -> jax.Array:
@@ -37,11 +38,10 @@ def q_input(obs: jax.Array, w: jax.Array) -> jax.Array:
     return jnp.concatenate([obs, w], axis=-1)
 
 
-def scaled_update(tx, tx_unit, hp, name, grads, opt, params):
-    """``tx.update`` when ``hp`` is None; else ``tx_unit`` (the same optimiser at rate 1)
-    scaled by the traced rate ``hp[name]``: the same result, since the rate is the last,
-    linear step of Adam and AdamW in optax."""
-    if hp is None:
-        return tx.update(grads, opt, params)
-    upd, opt = tx_unit.update(grads, opt, params)
-    return jax.tree.map(lambda u: u * hp[name], upd), opt
+def rate_update(tx, rate, grads, opt, params):
+    """One step of ``tx``, an optax optimiser built at learning rate 1, at ``rate`` (a
+    value, traced in a sweep): ``(new params, new opt state)``. The same result as the
+    optimiser built at ``rate``, since the rate is the last, linear step of Adam and AdamW
+    in optax (and the same optimiser state)."""
+    upd, opt = tx.update(grads, opt, params)
+    return optax.apply_updates(params, jax.tree.map(lambda u: u * rate, upd)), opt

@@ -16,7 +16,7 @@ devices, the same mesh spans them, and each process runs the same program on its
 (CPU processes talk through gloo). Only process 0 writes the run directory.
 
 On a CPU machine each XLA host device runs on about one core; to use N cores set
-``XLA_FLAGS=--xla_force_host_platform_device_count=N`` before JAX starts (DESIGN.md).
+``XLA_FLAGS=--xla_force_host_platform_device_count=N`` before JAX starts (docs/runs.md, "Devices").
 """
 
 from __future__ import annotations

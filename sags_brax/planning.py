@@ -186,22 +186,15 @@ def make_policy(env, nets, policy_params, enc_params) -> Policy:
     return Policy(env, act, latent_fn, method.plan)
 
 
-def field_base(spec) -> jnp.ndarray:
-    """The features a latent field is drawn on, with x, y then set per point: zeros (at
-    rest), with ``cos th = 1`` (heading 0) for the arena bodies' ``obs`` features."""
-    base = jnp.zeros((spec.feature_size,), jnp.float32)
-    if spec.feature_names[2:3] == ("cos th",):
-        base = base.at[2].set(1.0)
-    return base
+def latent_gradients(latent_fn, xy, base, dims):
+    """``L`` and its gradient with respect to the position features ``dims`` (the spec's
+    ``goal_dims``: x, y) at points ``xy`` ``[P, len(dims)]``, on the features ``base``
+    (``TaskSpec.field_base()``) with those entries set. ``latent_fn`` maps one feature
+    vector to ``[n]``. Returns ``(latents [P, n], grads [P, n, len(dims)])``."""
+    idx = jnp.asarray(dims)
 
-
-def latent_gradients(latent_fn, xy, base):
-    """``L`` and its gradient with respect to the first two features (x, y) at points
-    ``xy`` ``[P, 2]``, on the features ``base`` with x, y set (``field_base``).
-    ``latent_fn`` maps one feature vector to ``[n]``. Returns
-    ``(latents [P, n], grads [P, n, 2])``."""
     def f(p):
-        return latent_fn(base.at[:2].set(p))
+        return latent_fn(base.at[idx].set(p))
 
     xy = jnp.asarray(xy, jnp.float32)
     return jax.vmap(f)(xy), jax.vmap(jax.jacfwd(f))(xy)

@@ -35,7 +35,7 @@ from jax.sharding import PartitionSpec as P
 from sags_brax import parallel
 from sags_brax.build import init_networks, make_env, make_networks
 from sags_brax.config import SWEEPABLE, Config
-from sags_brax.planning import field_base, follow_waypoints, latent_gradients, skill_rollout
+from sags_brax.planning import follow_waypoints, latent_gradients, skill_rollout
 from sags_brax.train import make_train
 
 ENV_OFF = "SAGS_BRAX_COMPILE_CACHE"
@@ -104,10 +104,11 @@ class RunPrograms:
         return self.host_member((self.learner.policy_params(state.agent), state.enc_params), k)
 
     def narrow(self, state, going: list[int]):
-        """Once the members still ``going`` fit one a device, the program of those alone
-        and their state (padded to the device count by the last one again); else
-        ``(self, state)``. A sweep's step costs by its members (8 Amoeba members about 1 s
-        an iteration on 2 cores, one a device about 0.3 s) and a new program a compile,
+        """Once the members still ``going`` are no more than the devices, the program of
+        those alone and their state (padded to the device count by the last one again);
+        else ``(self, state)``. A sweep's step costs by its members (8 Amoeba members about
+        1 s an iteration on 2 cores, one member on each device about 0.3 s) and a new
+        program a compile,
         so this happens once (docs/speed.md)."""
         ndev = 1 if self.mesh is None else self.mesh.devices.size
         keep = fewer(going, len(self.slots_used), ndev) if self.sweep else None
@@ -134,10 +135,10 @@ class RunPrograms:
 
 
 def fewer(going: list[int], size: int, devices: int) -> list[int] | None:
-    """The members a sweep's smaller program computes, once those still ``going`` fit one
-    a device: they, padded (by the last one again) to the ``devices`` the members split
-    over; None while more are going, with none going, or when the program's ``size``
-    members are already no more than the devices."""
+    """The members a sweep's smaller program computes, once those still ``going`` are no
+    more than the ``devices`` the members split over: they, padded (by the last one again)
+    to that many; None while more are going, with none going, or when the program's
+    ``size`` members are already no more than the devices."""
     if not going or len(going) > devices or devices >= size:
         return None
     return going + going[-1:] * (devices - len(going))
@@ -242,7 +243,10 @@ class EvalKernels:
                 wps, jax.random.split(key, wps.shape[0]), starts)
 
         def field(pp, ep, pts):
-            return latent_gradients(ref.policy(pp, ep).latent_fn, pts, field_base(ref.env.spec))
+            spec = ref.env.spec  # the plane's features: the position's first entries
+            dims = (spec.goal_dims or tuple(range(pts.shape[-1])))[: pts.shape[-1]]
+            return latent_gradients(ref.policy(pp, ep).latent_fn, pts, spec.field_base(),
+                                    dims)
 
         def encode(ep, feat):
             return ref.policy(None, ep).latent_fn(feat)
@@ -283,7 +287,7 @@ def initial_params(config: Config, env, seed: int):
         nets = make_networks(config, env)
 
         def init(key):
-            state, enc_params, _ = init_networks(nets, env.spec, key)
+            state, enc_params, _ = init_networks(nets, env.spec, key, config.hyper())
             return nets.learner.policy_params(state), enc_params
         return jax.jit(init)
 

@@ -7,6 +7,10 @@
     tb/                     TensorBoard event files of the same metrics
     checkpoints/            ckpt_<iteration>.msgpack: the last ``keep_checkpoints``
     eval.json               the final eval (``eval_seed<S>.json``: ``sags-brax eval``)
+    provenance.json         how it was made: one record per command that trained it
+                            (``sags-brax train`` and each ``--resume``; command line,
+                            commit, date, cores, devices); absent for runs made from Python
+    report.html             its page (``sags-brax report``)
 
 Every file is written atomically (``sags_brax.fileio``) but ``metrics.jsonl``, which is
 appended to and, on resume, cut back to the last checkpoint's iteration.
@@ -62,6 +66,7 @@ class RunDir:
         self.metrics_path = os.path.join(path, "metrics.jsonl")
         self.tb_path = os.path.join(path, "tb")
         self.eval_path = os.path.join(path, "eval.json")
+        self.provenance_path = os.path.join(path, "provenance.json")
 
     @classmethod
     def create(cls, path: str, config: Config, force: bool = False) -> RunDir:
@@ -169,7 +174,8 @@ class RunDir:
                                   "starting?)")
             path = latest[1]
         nets = make_networks(config, env)
-        agent, enc = jax.eval_shape(lambda k: init_networks(nets, env.spec, k)[:2],
+        agent, enc = jax.eval_shape(lambda k: init_networks(nets, env.spec, k,
+                                                                config.hyper())[:2],
                                     jax.random.PRNGKey(0))
         parts = checkpoint.parts_from_bytes({"agent": agent, "enc_params": enc}, _read(path),
                                             path)
@@ -178,6 +184,35 @@ class RunDir:
     # -- evals --
     def write_eval(self, ev: dict, path: str | None = None) -> None:
         write_json(path or self.eval_path, ev)
+
+    def eval(self) -> dict:
+        """The final eval (``eval.json``); a ``RunDirError`` where there is none."""
+        try:
+            with open(self.eval_path) as fh:
+                ev = json.load(fh)
+        except FileNotFoundError:
+            raise RunDirError(f"{self.path!r} has no eval.json (trained with --no-eval, or "
+                              "still training?); run `sags-brax eval` or train it to the "
+                              "end") from None
+        except json.JSONDecodeError as e:
+            raise RunDirError(f"{self.eval_path!r} is not valid JSON: {e}") from None
+        if not isinstance(ev, dict):
+            raise RunDirError(f"{self.eval_path!r} does not hold an eval (a JSON object)")
+        return ev
+
+    # -- provenance --
+    def provenance(self) -> list[dict]:
+        """The records of ``provenance.json``, oldest first (none if it is absent)."""
+        try:
+            with open(self.provenance_path) as fh:
+                records = json.load(fh)
+        except (FileNotFoundError, json.JSONDecodeError):
+            return []
+        return records if isinstance(records, list) else []
+
+    def add_provenance(self, record: dict) -> None:
+        """Append ``record`` (``sags_brax.provenance.provenance``) to ``provenance.json``."""
+        write_json(self.provenance_path, [*self.provenance(), record])
 
 
 def _read(path: str) -> bytes:

@@ -19,7 +19,7 @@ from sags_brax.agent import Agent
 from sags_brax.config import Config
 from sags_brax.errors import InputError
 from sags_brax.evaluation import evaluate
-from sags_brax.hooks import DivergenceError, EvalWarmUp, Iteration, Member, default_hooks
+from sags_brax.hooks import DivergenceError, Hooks, Iteration, Member, apply, default_hooks, merge
 from sags_brax.programs import RunPrograms, run_programs
 from sags_brax.rundir import RunDir, RunDirError
 
@@ -114,9 +114,9 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
     start = 0
     if resume:
         state, start = _resume(programs, state, members[0], runs[0], checks)
-    hooks = default_hooks(members, start, progress and main, checks, max_seconds)
-    if checks and members[0].going:  # the checks need the eval's kernels
-        hooks.insert(0, EvalWarmUp(Agent(configs[0], *initial[0], programs.env)))
+    warm = Agent(configs[0], *initial[0], programs.env) if checks and members[0].going \
+        else None  # the checks need the eval's kernels
+    hooks = default_hooks(members, start, progress and main, checks, max_seconds, warm)
     programs, state = run_loop(programs, state, members, start, hooks)
     if progress and main:
         _print_stops(members)
@@ -139,12 +139,13 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
     return agents
 
 
-def run_loop(programs: RunPrograms, state, members: list[Member], start: int, hooks: list):
+def run_loop(programs: RunPrograms, state, members: list[Member], start: int, hooks: Hooks):
     """Step ``programs`` from iteration ``start`` to the members' ``iterations`` and hand
-    each iteration to ``hooks`` (``sags_brax.hooks``), until no member is going. A member
+    each iteration to ``hooks`` (``sags_brax.hooks``: the deciders, whose merged decisions
+    are applied to the members, then the recorders), until no member is going. A member
     that leaves (stopped or diverged) keeps its networks in ``member.final``; once those
-    still going fit one a device, a sweep goes on in a program of theirs alone
-    (``RunPrograms.narrow``). Returns the last programs and state."""
+    still going are no more than the devices, a sweep goes on in a program of theirs
+    alone (``RunPrograms.narrow``). Returns the last programs and state."""
     t0 = time.time()
     try:
         for it in range(start + 1, members[0].config.iterations + 1):
@@ -155,15 +156,16 @@ def run_loop(programs: RunPrograms, state, members: list[Member], start: int, ho
             step = Iteration(it, state, programs, members, {
                 k: {n: float(v) for n, v in programs.member(m, k).items()}
                 for k, mem in enumerate(members) if mem.going}, time.time() - t0)
-            for hook in hooks:
-                hook(step)
+            step = apply(step, merge([decide(step) for decide in hooks.deciders]))
+            for record in hooks.recorders:
+                record(step)
             for k, mem in enumerate(members):
                 if not mem.going and mem.final is None:
                     mem.final = programs.params(state, k)
             programs, state = programs.narrow(state, [k for k, mem in enumerate(members)
                                                       if mem.going])
     finally:
-        for hook in hooks:
+        for hook in (*hooks.deciders, *hooks.recorders):
             getattr(hook, "close", lambda: None)()
     return programs, state
 

@@ -1,7 +1,8 @@
 """Skills z = (A, C), the SAGS reward (eq. 15) and the trajectory score log q(z | dl).
 
-Sign convention (DESIGN.md): the latent step is ``dl = L(s_{t+1}) - L(s_t)``; the paper's
-eq. 14/15 print ``L(s_t) - L(s_{t+1})``, a typo.
+Sign convention (docs/amoeba.md, "Choices where the paper is silent or inconsistent"):
+the latent step is ``dl = L(s_{t+1}) - L(s_t)``; the paper's eq. 14/15 print
+``L(s_t) - L(s_{t+1})``, a typo.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ from sags_brax.errors import InputError
 from sags_brax.fileio import atomic_write, write_json
 from sags_brax.rundir import RunDir, clear_dir
 from sags_brax.runner import train_members
+from sags_brax.stats import STD_NAME, mean_std
 
 SUMMARY_KEYS = ("goal_hit", "goal_end", "goal_steps", "coverage", "log_q")
 
@@ -120,7 +121,8 @@ def sweep(config: Config, out: str | None = None, *, seeds: int = 1, grid: dict 
 
 
 def summarise(names, configs, agents, grid):
-    """Per-member rows and per-grid-point mean / std (over seeds) of ``SUMMARY_KEYS``."""
+    """Per-member rows and per-grid-point mean / std (over seeds; ``stats.mean_std``) of
+    ``SUMMARY_KEYS``."""
     rows = []
     for name, cfg, agent in zip(names, configs, agents, strict=True):
         ev = agent.eval or {}
@@ -136,16 +138,14 @@ def summarise(names, configs, agents, grid):
         for k in SUMMARY_KEYS:
             vals = [r[k] for r in sel if r[k] is not None]
             if vals:
-                mean = sum(vals) / len(vals)
-                g[k] = mean
-                g[k + "_std"] = math.sqrt(sum((v - mean) ** 2 for v in vals) / len(vals))
+                g[k], g[k + "_std"] = mean_std(vals)
         groups.append(g)
     return rows, groups
 
 
 def summary_markdown(rows, groups, grid) -> str:
     cols = list(grid) + list(SUMMARY_KEYS)
-    lines = ["# Sweep summary", "", "Mean +- std over seeds:", "",
+    lines = ["# Sweep summary", "", f"Mean +- {STD_NAME} over seeds:", "",
              "| " + " | ".join(list(grid) + ["members"] + list(SUMMARY_KEYS)) + " |",
              "|" + "---|" * (len(grid) + 1 + len(SUMMARY_KEYS))]
     for g in groups:

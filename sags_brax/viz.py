@@ -37,7 +37,6 @@ arrival radius, planning budget, number of random skills) come from ``spec.proto
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -49,6 +48,7 @@ import numpy as np
 from sags_brax import batched
 from sags_brax.composition import interpolation_weights, mean_directions
 from sags_brax.errors import InputError
+from sags_brax.rundir import RunDir
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure  # matplotlib: heavy, loaded to draw
@@ -216,9 +216,21 @@ def _colors(cmap_name: str, k: int, lo: float = 0.0, hi: float = 1.0):
     return [cmap(lo + (hi - lo) * i / (k - 1)) for i in range(k)]
 
 
-def _legend(ax, title: str = "A ⊙ C") -> None:
-    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=7, title=title,
-              title_fontsize=8, frameon=False)
+def _legend_axes(fig):
+    """``(ax, slot)``: the axes to draw in and, right of them, an empty slot that holds
+    their legend, laid out by the constrained layout for fixed-aspect axes ("compressed").
+    A legend anchored outside the drawn axes moved with them when their equal aspect
+    shrank them and was cut off at the figure's edge (Fig. 6's long labels), and the plain
+    constrained layout cut off the y label beside such a legend."""
+    fig.set_layout_engine("compressed")
+    ax, slot = fig.subplots(1, 2, width_ratios=[1, 0.01])
+    slot.axis("off")
+    return ax, slot
+
+
+def _legend(ax, slot, title: str = "A ⊙ C") -> None:
+    slot.legend(*ax.get_legend_handles_labels(), loc="center left", fontsize=7, title=title,
+                title_fontsize=8, frameon=False)
 
 
 def _steps(agent, steps):
@@ -255,7 +267,7 @@ def _need_planning(spec, kind: str, method=None) -> None:
 def latent_field(agent, path: str, grid: int = 41, arrows: int = 13, formats=FORMATS,
                  dpi: int = DPI) -> list[str]:
     """Figs. 1 and 8: each latent dimension ``L_i`` over the (x, y) plane (the other
-    features at ``batched.field_base``: at rest, heading 0) as a heat map, with its
+    features at ``TaskSpec.field_base()``: at rest, heading 0) as a heat map, with its
     gradient ``dL_i / d(x, y)`` as arrows; one panel per skill. Each panel's title gives
     the coherence of the gradient field (1 = one direction everywhere). The plane spans
     ``batched.extent(spec)`` (the arena). Needs the position as the first two features
@@ -349,13 +361,13 @@ def skill_paths(agent, path: str, skills=None, steps: int | None = None,
     pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
                            jax.random.PRNGKey(seed))["pos"]
     fig = _figure(*SIZES["skill_paths"])
-    ax = fig.subplots()
+    ax, slot = _legend_axes(fig)
     cmap = "tab10" if len(w) <= 10 else "tab20"
     colors = _colors(cmap, len(w), 0.0, 1.0) if len(w) > 1 else ["C0"]
     _paths(ax, pos, colors, [skill_label(v) for v in w])
     _frame(ax, spec, f"Paths for chosen skills, n = {agent.skills} (alpha = {alpha:g})",
            [pos])
-    _legend(ax)
+    _legend(ax, slot)
     return save(fig, path, formats, dpi)
 
 
@@ -370,12 +382,12 @@ def interpolation_paths(agent, path: str, i: int = 0, j: int = 1, ci: float = 1.
     pos = batched.rollouts(agent, w, _steps(agent, steps), alpha,
                            jax.random.PRNGKey(seed))["pos"]
     fig = _figure(*SIZES["interpolation"])
-    ax = fig.subplots()
+    ax, slot = _legend_axes(fig)
     _paths(ax, pos, _colors("coolwarm", points), [skill_label(v) for v in w])
     how = "greedy" if alpha == 0 else f"alpha = {alpha:g}"
     _frame(ax, agent.env.spec, f"Interpolating attention from skill {i} to skill {j}, "
            f"n = {agent.skills} ({how})", [pos])
-    _legend(ax)
+    _legend(ax, slot)
     return save(fig, path, formats, dpi)
 
 
@@ -432,7 +444,7 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
                                   jax.random.PRNGKey(seed))
     pos = recs["pos"]
     fig = _figure(*SIZES["planning"])
-    ax = fig.subplots()
+    ax, slot = _legend_axes(fig)
     colors = _colors("tab10", len(tg)) if len(tg) <= 10 else _colors("hsv", len(tg), 0, .95)
     final = np.linalg.norm(pos[:, -1] - tg, axis=-1)
     labels = [f"{_point_label(p)}: " + (f"hit at {r}" if r >= 0 else "miss") +
@@ -445,7 +457,7 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
     _frame(ax, spec, f"Planning to targets, n = {agent.skills} (alpha = {alpha:g}): "
            f"{hit}/{len(tg)} reached, {int(np.sum(final < radius))} there at the end",
            [pos, _around(tg, radius)])
-    _legend(ax, "target")
+    _legend(ax, slot, "target")
     return save(fig, path, formats, dpi)
 
 
@@ -491,21 +503,6 @@ def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
     return save(fig, path, formats, dpi)
 
 # ----------------------------------------------------------------- training curves
-def read_metrics(run_dir: str) -> list[dict]:
-    """The per-iteration records of a run's ``metrics.jsonl``."""
-    path = os.path.join(run_dir, "metrics.jsonl")
-    out = []
-    with open(path) as fh:
-        for line in fh:
-            line = line.strip()
-            if line:
-                try:
-                    out.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break  # a line cut by a crash
-    return out
-
-
 def _as_runs(runs, labels):
     if isinstance(runs, str):
         runs = [runs]
@@ -513,7 +510,7 @@ def _as_runs(runs, labels):
         runs = [runs]
     logs, names = [], []
     for k, r in enumerate(runs):
-        logs.append(read_metrics(r) if isinstance(r, str) else list(r))
+        logs.append(RunDir(r).metrics() if isinstance(r, str) else list(r))
         names.append(labels[k] if labels else (os.path.basename(os.path.normpath(r))
                                                if isinstance(r, str) else f"run {k}"))
     return logs, names

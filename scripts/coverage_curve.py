@@ -6,9 +6,10 @@
 Evaluates every checkpoint with the env's coverage protocol (random skills' rollouts, no
 goals; the rollouts compile once for all checkpoints) and writes ``OUT.json`` (one row per
 checkpoint: iteration, env steps, training seconds, coverage, coverage_cells,
-displacement) and ``OUT.png`` (against env steps and against training seconds), with the
-random policy's coverage (in the first checkpoint's eval) as a dashed line (default OUT:
-RUN/coverage_curve).
+displacement, upright: the fraction of the rollouts' steps with the body upright, ``None``
+for a body that cannot fall) and ``OUT.png`` (against env steps and against training
+seconds), with the random policy's coverage (in the first checkpoint's eval) as a dashed
+line (default OUT: RUN/coverage_curve).
 """
 
 from __future__ import annotations
@@ -47,10 +48,11 @@ def main(argv=None) -> int:
         ev = evaluate(Agent(cfg, pp, ep, agent.env), args.seed, proto, chance=random_cov is None)
         if random_cov is None:
             random_cov = ev["random_policy"]["coverage"]
+            random_up = ev["random_policy"].get("upright")
         rows.append({"iteration": it, "env_steps": it * steps_per_iter,
                      "wall_time": wall.get(it), "coverage": ev["coverage"],
                      "coverage_cells": ev["coverage_cells"],
-                     "displacement": ev["displacement"]})
+                     "displacement": ev["displacement"], "upright": ev.get("upright")})
         print(json.dumps(rows[-1]), file=sys.stderr)
     if not rows:
         print(f"no checkpoints in {args.run}", file=sys.stderr)
@@ -58,7 +60,7 @@ def main(argv=None) -> int:
     out = args.out or os.path.join(args.run, "coverage_curve")
     with open(out + ".json", "w") as fh:
         json.dump({"run": args.run, "seed": args.seed, "random_policy_coverage": random_cov,
-                   "rows": rows}, fh, indent=1)
+                   "random_policy_upright": random_up, "rows": rows}, fh, indent=1)
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2), sharey=True)
     for ax, key, label in ((axes[0], "env_steps", "env steps"),
                            (axes[1], "wall_time", "training seconds")):

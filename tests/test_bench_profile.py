@@ -13,7 +13,7 @@ import sys
 import jax
 
 from sags_brax.config import Config
-from sags_brax.train import make_train
+from sags_brax.train import init, make_trainer, update_policy
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
 import bench_profile  # noqa: E402
@@ -31,10 +31,9 @@ def test_chain_compiles_the_update_loops_products():
     cfg = Config(hidden_layers=layers, hidden_size=16, batch_size=8, q_updates=3,
                  num_envs=2, episode_length=5, buffer_size=20, encoder_batch_size=10,
                  relabel=False)
-    init, step = make_train(cfg)
-    ph = step.phases
-    state = jax.eval_shape(init, jax.random.PRNGKey(0))
-    loop = jax.jit(lambda s: ph.q(s.agent, s.buffer, None, s.key)[0])
+    tr, hp = make_trainer(cfg), cfg.hyper()
+    state = jax.eval_shape(lambda k: init(tr, k, hp), jax.random.PRNGKey(0))
+    loop = jax.jit(lambda s: update_policy(tr, s.agent, s.buffer, None, s.key, hp)[0])
     sizes = bench_profile.update_sizes(cfg)
     assert len(sizes) == layers + 2
     chain, args = bench_profile.bare_chain(sizes, cfg.batch_size, cfg.q_updates)

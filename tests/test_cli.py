@@ -27,7 +27,7 @@ def run_cli(capsys, *argv):
     (["eval", "--run", "{tmp}"], "is not a sags_brax run: it has no config.json"),
     (["plan", "--run", "{run}", "--goal", "1.5,0"], "outside the arena"),
     (["plan", "--run", "{run}", "--goal", "0.5"],
-     "goal must be points of 2 numbers (x, y) for amoeba"),
+     "malformed goal '0.5': expected x,y (2 numbers) for amoeba"),
     (["plan", "--run", "{run}", "--goal", "0.5,x"], "malformed goal '0.5,x'"),
     (["plan", "--run", "{run}", "--waypoints", "0.1,0.2 0.3"], "malformed waypoint '0.3'"),
     (["plan", "--run", "{run}", "--goal", "0.1,0.1", "--rule", "nope"],
@@ -41,6 +41,24 @@ def test_bad_input_one_line(capsys, tmp_path, tiny_run, argv, message):
     assert len(lines) == 1 and lines[0].startswith("sags-brax: error: "), err
     assert message.format(tmp=tmp_path) in lines[0]
     assert not os.path.exists(tmp_path / "x" / "checkpoints")
+
+
+@pytest.mark.parametrize("flag, value, message", [
+    ("--goal", "0.5", "malformed goal '0.5': expected x,y (2 numbers) for amoeba"),
+    ("--goal", "0.5,x", "malformed goal '0.5,x': expected comma-separated numbers"),
+    ("--waypoints", "0.1,0.2 0.3", "malformed waypoint '0.3': expected 2 numbers"),
+])
+def test_plan_and_render_word_a_bad_point_alike(capsys, tmp_path, tiny_run, flag, value,
+                                                message):
+    """One mistake, one message: plan and render parse points with one function."""
+    errs = []
+    for argv in (["plan", "--run", tiny_run], ["render", "--run", tiny_run, "--out",
+                                              str(tmp_path / "v.mp4")]):
+        code, _, err = run_cli(capsys, *argv, flag, value)
+        assert code == 2, err
+        errs.append(err.strip())
+    assert errs[0] == errs[1] and errs[0].startswith(f"sags-brax: error: {message}"), errs
+    assert not os.path.exists(tmp_path / "v.mp4")
 
 
 def test_refuses_existing_out_unless_forced(capsys, tmp_path, tiny_run):
@@ -168,13 +186,13 @@ def test_resume_with_more_iterations_extends_the_run(capsys, tmp_path, tiny_run)
 
 
 def test_internal_value_error_is_not_called_a_user_error(capsys, monkeypatch):
-    import sags_brax.cli as cli
+    from sags_brax.commands import evaluate as eval_command
     from sags_brax.errors import InputError
 
     def bug(args):
         raise ValueError("an internal bug")
 
-    monkeypatch.setattr(cli, "cmd_eval", bug)
+    monkeypatch.setattr(eval_command, "run", bug)
     with pytest.raises(ValueError, match="an internal bug"):
         main(["eval", "--run", "anywhere"])
     assert "sags-brax: error" not in capsys.readouterr().err
@@ -182,14 +200,14 @@ def test_internal_value_error_is_not_called_a_user_error(capsys, monkeypatch):
     def bad_input(args):
         raise InputError("a bad value")
 
-    monkeypatch.setattr(cli, "cmd_eval", bad_input)
+    monkeypatch.setattr(eval_command, "run", bad_input)
     code, _, err = run_cli(capsys, "eval", "--run", "anywhere")
     assert_one_line_error(code, err, "a bad value")
 
 
 def test_every_input_error_class_is_an_input_error():
     from sags_brax.checkpoint import CheckpointError
-    from sags_brax.cli import UsageError
+    from sags_brax.commands.args import UsageError
     from sags_brax.config import ConfigError
     from sags_brax.errors import InputError
     from sags_brax.runner import DivergenceError, RunDirError
@@ -226,6 +244,9 @@ def test_eval_writes_its_metrics(capsys, tmp_path, eval_records):
     for k in EVAL_KEYS:
         assert isinstance(ev[k], float) and math.isfinite(ev[k]), (k, ev[k])
     assert ev["seed"] == 3
+    # how each row chose its skills: the planner; random actions choose none
+    assert (ev["goal_rule"], ev["untrained"]["goal_rule"]) == ("planner", "planner")
+    assert ev["random_policy"]["goal_rule"] == "random"
     # coverage and the goal metrics recomputed from the eval's own rollouts and plans: the
     # agent's (the first), the random actions' and the untrained agent's
     p, records = ev["protocol"], list(eval_records)

@@ -2,6 +2,7 @@
 budget, each env's rows with how they were made; bad input writes nothing; a short run of
 each method beats its untrained agent."""
 
+import importlib
 import json
 import os
 import re
@@ -119,8 +120,68 @@ def test_short_run_beats_untrained_on_coverage(method):
                                                                  ev["untrained"]["coverage"])
 
 
+class _Trained:
+    """What compare reads of a trained agent, for a call that trains nothing."""
+    error = None
+    spec = type("Spec", (), {"bounds": ((-1.0, -1.0), (1.0, 1.0))})()
+
+
+def _evaluate(agent, seed, chance=True):
+    ev = {"coverage": 0.5, "goal_rule": "planner", "seed": seed}
+    if chance:
+        ev.update(random_policy={"coverage": 0.1}, untrained={"coverage": 0.2})
+    return ev
+
+
+def test_python_call_writes_under_its_out_and_only_when_done(tmp_path, monkeypatch):
+    """sags_brax.compare from Python writes COMPARE.md and compare.json under its own
+    ``out`` (the command line passes results/COMPARE.md), once every method is done: a
+    call killed after its first method leaves no partial table."""
+    cmp = importlib.import_module("sags_brax.compare")  # the module, not the function
+
+    monkeypatch.chdir(tmp_path)  # a relative results/ would land here
+    trained = []
+
+    def sweep(cfg, out, seeds, **kw):
+        if cfg.method == kill:
+            raise KeyboardInterrupt
+        trained.append(cfg.method)
+        return ["seed0"], [_Trained()]
+
+    monkeypatch.setattr(cmp, "sweep", sweep)
+    monkeypatch.setattr(cmp, "evaluate", _evaluate)
+    monkeypatch.setattr(cmp, "run_page", lambda *a, **k: None)  # no run dirs
+    out = tmp_path / "runs"
+    kill = "diayn"
+    with pytest.raises(KeyboardInterrupt):
+        sags_brax.compare("amoeba", str(out), seeds=1, progress=False)
+    assert trained == ["sags"] and not os.path.exists(out / "COMPARE.md")
+    assert not os.path.exists(out / "compare.json")
+    kill = None
+    res = sags_brax.compare("amoeba", str(out), seeds=1, progress=False)
+    assert set(res["methods"]) == {"sags", "diayn", "metra"}
+    assert set(json.load(open(out / "compare.json"))["amoeba"]["methods"]) == set(res["methods"])
+    md = (out / "COMPARE.md").read_text()
+    assert "| SAGS |" in md and "| METRA |" in md and "a call from Python" in md
+    assert not os.path.exists(tmp_path / "results")
+
+
+def test_provenance_paths_relative_to_the_project():
+    """A path inside the folder the command ran in is written relative to it; one
+    outside (a temporary folder) is dropped with its flag."""
+    from sags_brax.provenance import relative_paths
+
+    words = ["sags-brax", "compare", "--env", "reacher", "--out", "/tmp/exp/compare",
+             "--report=/work/p/results/COMPARE.md", "--set", "lr=1e-3", "--config",
+             "/work/p/my.json", "--quiet"]
+    assert relative_paths(words, root="/work/p") == [
+        "sags-brax", "compare", "--env", "reacher", "--report=results/COMPARE.md", "--set",
+        "lr=1e-3", "--config", "my.json", "--quiet"]
+    assert relative_paths(["--out=/elsewhere/x", "runs/a"], root="/work/p") == ["runs/a"]
+
+
 def test_report_merges_methods_of_one_budget(tmp_path):
-    from sags_brax.compare import write_report
+    from sags_brax.compare_report import write_report
 
     def result(method, env_steps, command=None):
         summary = {"runs": 1, "diverged": 0, "coverage": 0.5, "coverage_std": 0.0}

@@ -19,7 +19,7 @@ GRID = np.stack(np.meshgrid(np.linspace(-1, 1, 7), np.linspace(-1, 1, 7)), -1).r
 
 def grads_of(fn):
     """Latents and (x, y) gradients of a hand-built encoder on obs [x, y, 1, 0]."""
-    lat, g = planning.latent_gradients(fn, GRID, jnp.asarray([0.0, 0.0, 1.0, 0.0]))
+    lat, g = planning.latent_gradients(fn, GRID, jnp.asarray([0.0, 0.0, 1.0, 0.0]), (0, 1))
     return np.asarray(lat), np.asarray(g)
 
 

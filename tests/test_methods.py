@@ -174,14 +174,16 @@ def test_best_of_k_keeps_the_skill_ending_nearest(monkeypatch, method):
     # two skills' paths (K = 2): along +x to (1, 0), along +y to (0, 1), in 4 steps
     t = np.linspace(0, 1, 5)[:, None]
     paths = np.stack([np.hstack([t, 0 * t]), np.hstack([0 * t, t])])
-    monkeypatch.setattr(batched, "rollouts", lambda agent, ws, steps, alpha, key: {
+    monkeypatch.setattr(batched, "rollouts", lambda agent, ws, steps, alpha, key, start: {
         "pos": paths[: len(ws)]})
 
     diayn = method("diayn", skills=2)
+    from sags_brax.agent import Agent as RealAgent
 
-    class Agent:
+    class Agent:  # the real choice of the nearest skill over the fake rollouts
         skills = 2
         method = diayn
+        nearest_skills = RealAgent.nearest_skills
 
     goals = np.array([[0.9, 0.1], [0.0, 0.5], [-1.0, -1.0]])
     p = EvalProtocol(radius=0.2, goal_steps=4)

@@ -32,11 +32,11 @@ def tiles(gl):
     """Two tiles side by side: [goal (never reached), waypoints], no trail."""
     p = path_poses()
     return render.render_frames([p, p], goals=[GOAL, None], waypoints=[None, ROUTE],
-                                width=W, height=H, camera="top", trail=False)
+                                env="planar", width=W, height=H, camera="top", trail=False)
 
 
 def px(xy, tile=0):
-    r, c = render.world_to_pixel(xy, "top", W, H)
+    r, c = render.world_to_pixel(xy, "top", W, H, env="planar")
     return int(round(r)), int(round(c)) + tile * W
 
 
@@ -66,7 +66,7 @@ def test_frames_shape_and_not_blank(tiles):
 
 def test_body_is_where_the_pose_says_and_moves(tiles):
     for t in (0, 15, T - 1):
-        want = render.world_to_pixel(path_poses()[t, :2], "top", W, H)
+        want = render.world_to_pixel(path_poses()[t, :2], "top", W, H, env="planar")
         got = blue_centroid(tiles[t, :, :W])
         assert abs(got[0] - want[0]) < 3 and abs(got[1] - want[1]) < 3, (t, got, want)
     assert np.abs(tiles[0].astype(int) - tiles[-1].astype(int)).sum() > 1000
@@ -74,7 +74,8 @@ def test_body_is_where_the_pose_says_and_moves(tiles):
 
 def test_heading_nose_points_along_heading(gl):
     poses = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]])
-    fr = render.render_frames([poses], width=W, height=H, trail=False, layout="sequence")
+    fr = render.render_frames([poses], env="planar", width=W, height=H, trail=False,
+                              layout="sequence")
     for img, d in ((fr[0], (0.09, 0.0)), (fr[1], (0.0, 0.09))):
         r, c = px(d)
         rgb = img[r, c].astype(int)
@@ -99,7 +100,7 @@ def test_waypoints_turn_green_when_reached(tiles):
 
 def test_trail_is_drawn_behind_the_body(gl):
     p = path_poses()
-    fr = render.render_frames([p], width=W, height=H, trail=True)
+    fr = render.render_frames([p], env="planar", width=W, height=H, trail=True)
     r, c = px([0.0, -0.5])
     teal = lambda v: int(v[1]) > int(v[0]) + 60 and int(v[2]) > int(v[0]) + 60
     assert not teal(fr[0, r, c]) and teal(fr[-1, r, c])
@@ -107,7 +108,7 @@ def test_trail_is_drawn_behind_the_body(gl):
 
 def test_sequence_layout_and_angled_camera(gl):
     p = path_poses()[:8]
-    fr = render.render_frames([p, p[::-1]], layout="sequence", hold=3, width=160,
+    fr = render.render_frames([p, p[::-1]], env="planar", layout="sequence", hold=3, width=160,
                               height=120, camera="angled")
     assert fr.shape == (8 + 3 + 8 + 3, 120, 160, 3)
     np.testing.assert_array_equal(fr[8], fr[10])  # held
@@ -118,7 +119,7 @@ def test_mp4_written_atomically_and_readable(gl, tmp_path):
 
     out = tmp_path / "sub" / "clip.mp4"
     p = path_poses()
-    res = render.render_poses([p, p[::-1], p], out, goals=GOAL, width=160, height=120,
+    res = render.render_poses([p, p[::-1], p], out, goals=GOAL, env="planar", width=160, height=120,
                               fps=10, layout="tile", cols=2)
     assert res["path"] == str(out) and out.is_file() and res["frames"] == T
     assert res["fps_render"] > 0 and res["images"] == 3 * T
@@ -150,7 +151,8 @@ def test_no_half_written_video_on_error(gl, tmp_path, monkeypatch):
 
     monkeypatch.setattr(render.scene, "decorate", failing)
     with pytest.raises(RuntimeError, match="boom"):
-        render.render_poses([path_poses()], tmp_path / "x.mp4", width=64, height=48)
+        render.render_poses([path_poses()], tmp_path / "x.mp4", env="planar", width=64,
+                            height=48)
     assert os.listdir(tmp_path) == []
 
 
@@ -168,13 +170,13 @@ def test_bad_inputs_give_one_clear_error(kwargs, match):
     from sags_brax.errors import InputError
 
     with pytest.raises(render.RenderError, match=match) as e:
-        render.render_frames([path_poses()[:3]], **kwargs)
+        render.render_frames([path_poses()[:3]], **{"env": "planar", **kwargs})
     assert "\n" not in str(e.value) and isinstance(e.value, InputError)
 
 
 def test_bad_video_suffix(tmp_path):
     with pytest.raises(render.RenderError, match="must end in .mp4 or .gif"):
-        render.render_poses([path_poses()[:3]], tmp_path / "x.avi")
+        render.render_poses([path_poses()[:3]], tmp_path / "x.avi", env="planar")
 
 
 def test_missing_gl_names_backend_and_package(monkeypatch):
@@ -340,7 +342,7 @@ def test_suite_body_filmed_by_tracking_camera(gl, ant_env):
 def test_suite_input_errors_are_one_line(ant_env):
     """Ant's goals are x,y points of the unbounded plane: a 3-number goal, a negative radius
     or an arena camera are one-line InputErrors; a far goal is fine."""
-    from sags_brax.commands.render import parse_point
+    from sags_brax.commands.args import parse_point
     from sags_brax.errors import InputError
 
     agent = untrained_agent("ant", **ANT_CONFIG)
@@ -355,8 +357,8 @@ def test_suite_input_errors_are_one_line(ant_env):
             render.render_agent(agent, "/nonexistent/a.mp4", **kwargs)
         assert "\n" not in str(e.value)
     with pytest.raises(InputError, match=r"expected x,y \(2 numbers\) for ant"):
-        parse_point("1,2,3", agent.spec)
+        parse_point("1,2,3", "goal", agent.spec)
     _, goals, _, radius = render.check_request(agent, goal=[100.0, -50.0])
     assert radius == 1.0 and goals[0].tolist() == [[100.0, -50.0]]
     with pytest.raises(InputError, match=r"expected x \(1 number\) for halfcheetah"):
-        parse_point("1,2", render.resolve("halfcheetah")[0])
+        parse_point("1,2", "goal", render.resolve("halfcheetah")[0])

@@ -13,7 +13,8 @@ import pytest
 
 from sags_brax.cli import main
 from sags_brax.commands import reproduce as rp
-from sags_brax.compare import NAMES, command_line, provenance, provenance_line, source_commit
+from sags_brax.compare_report import NAMES
+from sags_brax.provenance import command_line, provenance, provenance_line, source_commit
 
 COMMIT = re.compile(r"([0-9a-f]{40}(-dirty)?|unknown)")
 

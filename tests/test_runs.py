@@ -245,3 +245,46 @@ def test_time_budget_stops_with_a_checkpoint_and_resumes_on(tmp_path, tiny_confi
             sags_brax.train(cfg, None, max_seconds=bad)
     assert main(["train", "--out", str(tmp_path / "m"), "--max-minutes", "0"]) == 2
     assert "--max-minutes must be a positive number, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("order", ["as_built", "reversed"])
+def test_hooks_in_any_order_make_the_same_run(tmp_path, tiny_config, monkeypatch, order):
+    """The deciders only decide and the loop applies their merged decisions, so the hooks'
+    order cannot change a run: here the stopping rule (made to pass at iteration 1) and
+    the deadline (spent at iteration 1) both stop the run there, and in either order the
+    log, the checkpoints and the stop are the same: a rule met wins over the budget."""
+    from sags_brax import hooks, runner, stopping
+
+    monkeypatch.setattr(stopping, "checks_at", lambda cfg, it: it == 1)
+    monkeypatch.setattr(stopping, "validate", lambda agent: {"passed": True, "goal_hit": 0.5})
+    built = runner.default_hooks
+
+    def shuffled(*args, **kwargs):
+        h = built(*args, **kwargs)
+        if order == "reversed":
+            h = hooks.Hooks(h.deciders[::-1], h.recorders[::-1])
+        return h
+
+    monkeypatch.setattr(runner, "default_hooks", shuffled)
+    monkeypatch.setattr(runner, "evaluate", lambda *args, **kwargs: {})  # the final eval's
+    monkeypatch.setenv("SAGS_BRAX_WARM_EVAL", "0")
+    out = str(tmp_path / order)
+    cfg = tiny_config(iterations=3, checkpoint_every=10, stop_every=1)
+    agent = sags_brax.train(cfg, out, progress=False, max_seconds=1e-9)
+    assert agent.eval["stopped_by"] == "rule" and agent.eval["iterations"] == 1
+    run = RunDir(out)
+    assert [it for it, _ in run.checkpoints()] == [1]
+    assert [r["iteration"] for r in run.metrics()] == [1]
+    assert run.metrics()[0]["val_goal_hit"] == 0.5 and "val_passed" not in run.metrics()[0]
+    assert agent.metrics[0]["val_goal_hit"] == 0.5
+
+
+def test_merged_decisions_do_not_depend_on_their_order():
+    from sags_brax.hooks import Decision, merge
+
+    a = {0: Decision(stop="deadline"), 1: Decision(stop="deadline")}
+    b = {0: Decision(stop="rule", metrics={"val_x": 1.0}), 1: Decision(error="NaN")}
+    for ds in ([a, b], [b, a]):
+        m = merge(ds)
+        assert m[0] == Decision(stop="rule", metrics={"val_x": 1.0})
+        assert m[1].error == "NaN"

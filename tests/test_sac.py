@@ -35,7 +35,7 @@ def _bandit(alpha_mode="fixed", target_entropy=None, updates=3000):
                  alpha_mode=alpha_mode, target_entropy=target_entropy, tau=0.05)
     env = SimpleNamespace(observation_size=1, action_size=1)
     learner = SACLearner(cfg, env)
-    state = learner.init(jax.random.PRNGKey(0))
+    state = learner.init(jax.random.PRNGKey(0), cfg.hyper())
     B = 256
 
     def one(st, k):
@@ -44,7 +44,7 @@ def _bandit(alpha_mode="fixed", target_entropy=None, updates=3000):
         ones = jnp.ones((B, 1))
         batch = Batch(obs=ones, next_obs=ones, feat=ones, next_feat=ones, a=ones, c=ones,
                       action=act, reward=-C * (act[:, 0] - M) ** 2)
-        return learner.update(st, batch, ku)
+        return learner.update(st, batch, ku, cfg.hyper())
 
     state, metrics = jax.jit(lambda s: jax.lax.scan(one, s, jax.random.split(
         jax.random.PRNGKey(1), updates)))(state)
@@ -85,9 +85,9 @@ def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_
     """The trainer's collection draws each step's noise ahead (``learner.noise``); acting
     on it gives the actions and entropies of acting on the key."""
 
-    learner = SACLearner(Config(skills=2, alpha=0.1, hidden_layers=1, hidden_size=16),
-                         SimpleNamespace(observation_size=3, action_size=2))
-    params = learner.policy_params(learner.init(jax.random.PRNGKey(0)))
+    cfg = Config(skills=2, alpha=0.1, hidden_layers=1, hidden_size=16)
+    learner = SACLearner(cfg, SimpleNamespace(observation_size=3, action_size=2))
+    params = learner.policy_params(learner.init(jax.random.PRNGKey(0), cfg.hyper()))
     obs = jax.random.normal(jax.random.PRNGKey(1), (16, 3))
     w = jax.random.normal(jax.random.PRNGKey(2), (16, 2))
     noise, ahead = assert_noise_drawn_ahead_acts_as_the_key(

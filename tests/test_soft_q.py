@@ -91,8 +91,9 @@ def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_
     from sags_brax.config import Config
 
     env = envs.make("amoeba")
-    learner = soft_q.SoftQLearner(Config(skills=2, hidden_layers=1, hidden_size=16), env)
-    params = learner.policy_params(learner.init(jax.random.PRNGKey(0)))
+    cfg = Config(skills=2, hidden_layers=1, hidden_size=16)
+    learner = soft_q.SoftQLearner(cfg, env)
+    params = learner.policy_params(learner.init(jax.random.PRNGKey(0), cfg.hyper()))
     obs = jax.random.normal(jax.random.PRNGKey(1), (64, env.observation_size))
     w = jax.random.normal(jax.random.PRNGKey(2), (64, 2))
     noise, ahead = assert_noise_drawn_ahead_acts_as_the_key(

@@ -208,3 +208,19 @@ def test_path_figures_of_an_unbounded_suite_agent(ant_agent, tmp_path):
         assert img[..., :3].std() > 0.01
         with open(paths[1], "rb") as fh:
             assert fh.read(5) == b"%PDF-"
+
+
+def test_the_private_names_read_from_brax_and_jax_are_still_there():
+    """Brax's env registry and JAX's "backends started" flag are read through one function
+    each (no public way exists); if either moves in a new release this fails first."""
+    import jax
+    from brax.envs.base import Env
+
+    from sags_brax.commands.args import jax_started
+    from sags_brax.envs.suite import brax_classes
+
+    classes = brax_classes()
+    assert {"ant", "halfcheetah", "humanoid", "reacher"} <= set(classes)
+    assert all(issubclass(c, Env) for c in classes.values())
+    jax.numpy.zeros(1)  # JAX is started in this process now
+    assert jax_started() is True

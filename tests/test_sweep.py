@@ -2,6 +2,7 @@
 seed and values; every member directory is a normal run; bad sweeps fail before writing."""
 
 import json
+import math
 import os
 
 import numpy as np
@@ -64,7 +65,8 @@ def test_summary_means_over_seeds(tiny_config):
     rows, groups = summarise(["a", "b", "c", "d"], cfgs, [A(0.2), A(0.6), A(1.0), A(1.0)],
                              {"alpha": [0.1, 0.2]})
     assert groups[0]["goal_hit"] == pytest.approx(0.4)
-    assert groups[0]["goal_hit_std"] == pytest.approx(0.2)
+    # the sample std (n - 1, sags_brax.stats): (0.2^2 + 0.2^2) / 1 = 0.08
+    assert groups[0]["goal_hit_std"] == pytest.approx(math.sqrt(0.08))
     assert groups[1]["goal_hit_std"] == 0.0 and rows[1]["seed"] == 1
 
 

@@ -8,7 +8,9 @@ import pytest
 import sags_brax
 from sags_brax.agent import Agent
 from sags_brax.evaluation import EvalProtocol, evaluate
-from sags_brax.train import make_train
+from sags_brax.train import init as init_state
+from sags_brax.train import make_train, make_trainer
+from sags_brax.train import step as train_step
 
 
 def one_step(cfg):
@@ -38,7 +40,8 @@ def test_target_network_really_refreshes(tiny_config):
     def ten_updates(period):
         cfg = tiny_config(q_updates=10, target_period=period)
         learner = make_learner(cfg, make_env(cfg))
-        body = lambda agent, i: (learner.update(agent, s1.buffer.gather(*i))[0], ())
+        body = lambda agent, i: (learner.update(agent, s1.buffer.gather(*i), None,
+                                                cfg.hyper())[0], ())
         return jax.jit(lambda agent: jax.lax.scan(body, agent, idx)[0])(s0.agent)
 
     a = ten_updates(7)  # refreshed once (after update 7): neither initial nor latest
@@ -54,10 +57,12 @@ def test_rewards_use_encoder_before_its_update_and_relabel(relabel, tiny_config)
     from sags_brax.skills import sags_reward
 
     cfg = tiny_config(relabel=relabel, encoder_lr=1e-2, q_updates=1)
-    init, step = make_train(cfg, relabel_pass="buffer")
-    s0 = init(jax.random.PRNGKey(0))
-    s1, _ = jax.jit(step)(s0)
-    s2, _ = jax.jit(step)(s1)
+    tr = make_trainer(cfg)._replace(relabel="buffer" if relabel else "off")
+    hp = cfg.hyper()
+    s0 = init_state(tr, jax.random.PRNGKey(0), hp)
+    jstep = jax.jit(lambda s: train_step(tr, s, hp))
+    s1, _ = jstep(s0)
+    s2, _ = jstep(s1)
     assert not tree_equal(s1.enc_params, s0.enc_params)
     b = s2.buffer
     from sags_brax.build import make_env, make_networks
@@ -91,9 +96,9 @@ def test_relabelling_by_batch_equals_relabelling_the_buffer(tiny_config):
     cfg = tiny_config(relabel=True, encoder_lr=1e-2, q_updates=3)
     out = []
     for how in ("buffer", "batch"):
-        init, step = make_train(cfg, relabel_pass=how)
-        s = init(jax.random.PRNGKey(0))
-        jstep = jax.jit(step)
+        tr = make_trainer(cfg)._replace(relabel=how)
+        s = init_state(tr, jax.random.PRNGKey(0), cfg.hyper())
+        jstep = jax.jit(lambda s, tr=tr: train_step(tr, s, cfg.hyper()))
         s, _ = jstep(s)
         s, m = jstep(s)
         out.append((s, m))

@@ -9,7 +9,7 @@ import pytest
 
 from sags_brax import viz
 from sags_brax.cli import main
-from sags_brax.planning import field_base
+from sags_brax.rundir import RunDir
 
 DPI = 40
 
@@ -64,7 +64,7 @@ def test_latent_field_has_one_panel_per_skill(tmp_path, skills, rows, cols, tiny
 
 def test_latent_field_values_match_the_encoder(agent):
     xy, lat, grads = viz.batched.latent_field(agent, 5)
-    feat = np.tile(np.asarray(field_base(agent.spec)), (25, 1))
+    feat = np.tile(np.asarray(agent.spec.field_base()), (25, 1))
     feat[:, :2] = xy.reshape(-1, 2)
     np.testing.assert_allclose(lat.reshape(-1, 2), agent.encode(feat), rtol=1e-4, atol=1e-4)
     assert grads.shape == (5, 5, 2, 2)
@@ -84,13 +84,36 @@ def test_batched_rollouts_match_agent_rollout(agent):
 def test_training_curves_from_a_run_and_from_records(tiny_run, tmp_path):
     size = viz.SIZES["training_curves"]
     check(viz.training_curves(tiny_run, str(tmp_path / "a"), dpi=DPI), size)
-    recs = viz.read_metrics(tiny_run)
+    recs = RunDir(tiny_run).metrics()
     assert recs and {"env_steps", "log_q", "entropy"} <= set(recs[0])
     two = viz.training_curves([recs, tiny_run], str(tmp_path / "b"), labels=["x", "y"],
                               title="t", dpi=DPI)
     check(two, size)
     partial = [{"env_steps": 10, "log_q": 0.1}, {"env_steps": 20, "log_q": 0.2}]
     check(viz.training_curves(partial, str(tmp_path / "c"), dpi=DPI), size)
+
+
+@pytest.mark.parametrize("fn, kw", [
+    (viz.planning_paths, dict(max_steps=30)),  # 8 targets, the longest labels
+    (viz.skill_paths, dict(steps=20)),
+    (viz.interpolation_paths, dict(steps=20, points=5)),
+])
+def test_legend_and_labels_lie_inside_the_figure(agent, monkeypatch, fn, kw):
+    """Fig. 6's legend was cut off at the right edge (and its y label at the left): at
+    the figures' own size and dpi, the legend, the axis labels and the title lie inside."""
+    figs = []
+    monkeypatch.setattr(viz, "save", lambda fig, *a, **k: figs.append(fig) or [])
+    fn(agent, "unused", **kw)
+    (fig,) = figs
+    fig.draw_without_rendering()  # the constrained layout runs at draw time
+    ax = fig.axes[0]
+    (legend,) = [a.get_legend() for a in fig.axes if a.get_legend() is not None]
+    edge = fig.bbox
+    for artist in (legend, ax.xaxis.label, ax.yaxis.label, ax.title):
+        box = artist.get_window_extent()
+        assert edge.x0 <= box.x0 <= box.x1 <= edge.x1, (artist, box, edge)
+        assert edge.y0 <= box.y0 <= box.y1 <= edge.y1, (artist, box, edge)
+    assert len(legend.get_texts()) >= 2  # one entry per path drawn
 
 
 def test_save_replaces_the_extension(agent, tmp_path):

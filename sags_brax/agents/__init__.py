@@ -3,14 +3,16 @@
 
 A learner is built by ``make_learner(config, env)`` and offers:
 
-- ``init(key) -> state``: parameters, targets, optimiser states (a pytree);
+- ``init(key, hp) -> state``: parameters, targets, optimiser states (a pytree); ``hp``
+  is ``Config.hyper()``, its values possibly traced (a sweep's members);
 - ``policy_params(state)``: what acting needs (one pytree, an argument of jitted code);
 - ``act(params, obs, w, key, temperature) -> (env_action, stored_action, entropy)``:
   ``temperature`` is the acting temperature: the training ``config.alpha`` samples as in
   training, 0 acts greedily / deterministically;
 - ``observe(state, obs) -> state``: sees a batch of collected observations (the SAC
   learner's running observation statistics; a no-op for soft-Q);
-- ``update(state, batch, key) -> (state, metrics)``: one gradient step on a ``Batch``;
+- ``update(state, batch, key, hp) -> (state, metrics)``: one gradient step on a
+  ``Batch`` at ``hp``'s rates (``key``: the step's draws, unused by soft-Q);
 - ``action_shape`` / ``action_dtype``: how actions are stored in the replay buffer.
 
 ``config.agent`` picks one (``auto``: ``soft_q`` where the env has an action table, the

@@ -32,7 +32,7 @@ import optax
 from brax.training.acme import running_statistics
 from flax import struct
 
-from sags_brax.networks import MLP, q_input, scaled_update
+from sags_brax.networks import MLP, q_input, rate_update
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -85,27 +85,22 @@ class SACLearner:
         hidden = (config.hidden_size,) * config.hidden_layers
         self.actor_net = MLP(hidden=hidden, out=2 * self.act_size)
         self.critic_net = Critics(hidden=hidden)
-        self.actor_tx = optax.adam(config.lr)
-        self.critic_tx = optax.adam(config.lr)
-        self.alpha_tx = optax.adam(config.lr)
-        self.unit_tx = optax.adam(1.0)  # for a traced rate (sweeps): same state
+        self.tx = optax.adam(1.0)  # actor, critics and temperature: scaled by hp["lr"]
         self.tuned = config.alpha_mode == "tuned"
         self.target_entropy = (-float(self.act_size) if config.target_entropy is None
                                else float(config.target_entropy))
 
     # -- parameters --
-    def init(self, key: jax.Array, hp=None) -> SACState:
+    def init(self, key: jax.Array, hp: dict) -> SACState:
         ka, kc = jax.random.split(key)
         x = q_input(jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.n)))
         actor = self.actor_net.init(ka, x)
         critic = self.critic_net.init(kc, jnp.concatenate([x, jnp.zeros((1, self.act_size))],
                                                           -1))
-        log_alpha = (jnp.asarray(math.log(self.cfg.alpha), jnp.float32) if hp is None
-                     else jnp.log(jnp.asarray(hp["alpha"], jnp.float32)))
+        log_alpha = jnp.log(jnp.asarray(hp["alpha"], jnp.float32))
         return SACState(actor=actor, critic=critic, target=critic, log_alpha=log_alpha,
-                        actor_opt=self.actor_tx.init(actor),
-                        critic_opt=self.critic_tx.init(critic),
-                        alpha_opt=self.alpha_tx.init(log_alpha),
+                        actor_opt=self.tx.init(actor), critic_opt=self.tx.init(critic),
+                        alpha_opt=self.tx.init(log_alpha),
                         obs_stats=running_statistics.init_state(
                             jnp.zeros((self.obs_size,), jnp.float32),
                             # a strong f32 (Brax's default 0.0 is weak-typed, and a
@@ -165,9 +160,9 @@ class SACLearner:
         return state.replace(obs_stats=stats)
 
     # -- learning --
-    def update(self, state: SACState, batch, key, hp=None):
-        """One critic, actor and (if tuned) temperature step. ``hp`` (``Config.hyper()``,
-        values possibly traced) overrides ``lr`` (sweeps; a fixed alpha is in the state)."""
+    def update(self, state: SACState, batch, key: jax.Array, hp: dict):
+        """One critic, actor and (if tuned) temperature step at ``hp["lr"]``
+        (``Config.hyper()``, values possibly traced; the temperature is in the state)."""
         cfg = self.cfg
         w = batch.a * batch.c
         stats = state.obs_stats
@@ -183,9 +178,8 @@ class SACLearner:
             return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q.mean()
 
         (c_loss, q_mean), g = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-        upd, critic_opt = scaled_update(self.critic_tx, self.unit_tx, hp, "lr", g,
-                                        state.critic_opt, state.critic)
-        critic = optax.apply_updates(state.critic, upd)
+        critic, critic_opt = rate_update(self.tx, hp["lr"], g, state.critic_opt,
+                                         state.critic)
 
         def actor_loss(p):
             a, logp = self._sample(p, stats, batch.obs, w, k_pi)
@@ -193,17 +187,13 @@ class SACLearner:
             return jnp.mean(alpha * logp - q), logp
 
         (a_loss, logp), g = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
-        upd, actor_opt = scaled_update(self.actor_tx, self.unit_tx, hp, "lr", g,
-                                       state.actor_opt, state.actor)
-        actor = optax.apply_updates(state.actor, upd)
+        actor, actor_opt = rate_update(self.tx, hp["lr"], g, state.actor_opt, state.actor)
 
         log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
         if self.tuned:
             ent_gap = jax.lax.stop_gradient(logp + self.target_entropy).mean()
             g = -ent_gap  # d/d log_alpha of -log_alpha * (log pi + target_entropy)
-            upd, alpha_opt = scaled_update(self.alpha_tx, self.unit_tx, hp, "lr", g,
-                                           alpha_opt, log_alpha)
-            log_alpha = optax.apply_updates(log_alpha, upd)
+            log_alpha, alpha_opt = rate_update(self.tx, hp["lr"], g, alpha_opt, log_alpha)
 
         target = optax.incremental_update(critic, state.target, cfg.tau)
         new = SACState(actor=actor, critic=critic, target=target, log_alpha=log_alpha,

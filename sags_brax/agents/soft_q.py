@@ -14,7 +14,7 @@ import optax
 from flax import struct
 
 from sags_brax import envs
-from sags_brax.networks import MLP, q_input, scaled_update
+from sags_brax.networks import MLP, q_input, rate_update
 
 
 def soft_value(q: jax.Array, alpha: float) -> jax.Array:
@@ -78,11 +78,10 @@ class SoftQLearner:
         self.obs_size, self.n = env.observation_size, config.skills
         self.net = MLP(hidden=(config.hidden_size,) * config.hidden_layers,
                        out=self.table.shape[0])
-        self.tx = optax.adamw(config.lr, weight_decay=config.weight_decay)
-        # the same optimiser at a unit rate, for a traced rate (sweeps): same state
-        self.tx_unit = optax.adamw(1.0, weight_decay=config.weight_decay)
+        # AdamW at rate 1, scaled by ``hp["lr"]`` (``networks.rate_update``)
+        self.tx = optax.adamw(1.0, weight_decay=config.weight_decay)
 
-    def init(self, key: jax.Array, hp=None) -> SoftQState:
+    def init(self, key: jax.Array, hp: dict) -> SoftQState:
         q = self.net.init(key, q_input(jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.n))))
         return SoftQState(q=q, target=q, opt=self.tx.init(q), steps=jnp.zeros((), jnp.int32))
 
@@ -118,11 +117,11 @@ class SoftQLearner:
     def observe(self, state: SoftQState, obs) -> SoftQState:
         return state
 
-    def update(self, state: SoftQState, batch, key=None, hp=None):
-        """One TD step. ``hp`` (``Config.hyper()``, values possibly traced) overrides
-        ``lr`` and ``alpha`` (sweeps); ``None`` uses the config's."""
+    def update(self, state: SoftQState, batch, key: jax.Array, hp: dict):
+        """One TD step at ``hp``'s ``lr`` and ``alpha`` (``Config.hyper()``, values possibly
+        traced). ``key`` is unused: the soft-Q target needs no sample."""
         cfg = self.cfg
-        alpha = cfg.alpha if hp is None else hp["alpha"]
+        alpha = hp["alpha"]
         w = batch.a * batch.c
 
         def loss_fn(p):
@@ -132,8 +131,7 @@ class SoftQLearner:
             return td_loss(q_sa, batch.reward, q_next, alpha, cfg.discount), q_sa.mean()
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q)
-        upd, opt = scaled_update(self.tx, self.tx_unit, hp, "lr", grads, state.opt, state.q)
-        q = optax.apply_updates(state.q, upd)
+        q, opt = rate_update(self.tx, hp["lr"], grads, state.opt, state.q)
         steps = state.steps + 1
         target = jax.lax.cond(steps % cfg.target_period == 0, lambda: q, lambda: state.target)
         return (SoftQState(q=q, target=target, opt=opt, steps=steps),

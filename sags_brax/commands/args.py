@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 
 from sags_brax.errors import InputError
-from sags_brax.planning import ATTENTION_RULES
+from sags_brax.planning import ATTENTION_RULES, ON_ARRIVAL
 
 
 class UsageError(InputError):
@@ -30,25 +31,33 @@ def check_number(flag: str, value: float, *, positive: bool = False) -> float:
     return value
 
 
-def parse_point(text: str, what: str = "goal"):
-    """A point of an env's position plane, ``x,y`` (``x`` for 1-D envs): comma-separated
-    numbers; the env's spec checks their count and bounds once the run is loaded."""
+def parse_point(text: str, what: str = "goal", spec=None) -> list[float]:
+    """A point of an env's position plane from ``"x,y"`` (``"x"`` for a 1-D plane), for
+    ``plan`` and ``render`` alike: comma-separated numbers, as many as ``spec``'s position
+    axes once the run's spec is known (the commands parse before loading, for the syntax,
+    and again after); else a one-line ``UsageError``. The spec checks the bounds."""
     parts = text.replace(" ", "").split(",")
     try:
-        if not parts or not all(parts):
-            raise ValueError
-        return [float(p) for p in parts]
+        point = [float(p) for p in parts] if all(parts) else None
     except ValueError:
+        point = None
+    if point is None:
         raise UsageError(f"malformed {what} {text!r}: expected comma-separated numbers, one "
-                         "per position axis (e.g. 0.5,-0.3)") from None
+                         "per position axis (e.g. 0.5,-0.3)")
+    size = None if spec is None else spec.position_size
+    if size is not None and len(point) != size:
+        raise UsageError(f"malformed {what} {text!r}: expected {','.join(spec.position_names)}"
+                         f" ({size} number{'s' if size > 1 else ''}) for {spec.name}")
+    return point
 
 
-
-def parse_waypoints(text: str):
+def parse_waypoints(text: str, spec=None) -> list[list[float]]:
+    """Waypoints ``"P P ..."`` (or ``;``-separated), each a ``parse_point``, all of one
+    size."""
     items = text.replace(";", " ").split()
     if not items:
         raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
-    pts = [parse_point(t, "waypoint") for t in items]
+    pts = [parse_point(t, "waypoint", spec) for t in items]
     for t, pt in zip(items, pts, strict=True):
         if len(pt) != len(pts[0]):
             raise UsageError(f"malformed waypoint {t!r}: expected {len(pts[0])} numbers like "
@@ -71,14 +80,46 @@ def check_rule(rule: str) -> str:
     return rule
 
 
-def split_cores() -> None:
-    """Before JAX starts: one XLA host device per core (DESIGN.md: a CPU device runs on
-    about one core), unless ``XLA_FLAGS`` already sets a count. A no-op off CPU."""
-    from jax._src import xla_bridge  # no public way to ask whether JAX has started
+def jax_started() -> bool:
+    """Whether JAX has started its backends (then ``XLA_FLAGS`` no longer counts). JAX has
+    no public way to ask, so this reads the private ``jax._src.xla_bridge``, here alone;
+    ``tests/test_suite.py`` fails loudly if it moves."""
+    from jax._src import xla_bridge
 
+    started = getattr(xla_bridge, "backends_are_initialized", None)
+    if started is None:
+        raise RuntimeError("jax._src.xla_bridge.backends_are_initialized is gone: this JAX "
+                           "moved it; sags_brax.commands.args.jax_started must ask elsewhere")
+    return bool(started())
+
+
+def split_cores() -> None:
+    """Before JAX starts: one XLA host device per core (docs/runs.md, "Devices": a CPU
+    device runs on about one core), unless ``XLA_FLAGS`` already sets a count. A no-op off
+    CPU."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if xla_bridge.backends_are_initialized():
+    if jax_started():
         return  # too late (main() called in a process that already used JAX)
     if "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count="
                                    f"{os.cpu_count() or 1}").strip()
+
+
+def print_eval(ev) -> None:
+    """An eval as one JSON line on stdout (its protocol left out)."""
+    if ev:
+        print(json.dumps({k: v for k, v in ev.items() if k != "protocol"}))
+
+
+def add_arrival_flags(parser) -> None:
+    """``--on-arrival`` and ``--approach``, what the planner does near the last goal
+    (``eval`` and ``plan``; both default to the env's eval protocol)."""
+    parser.add_argument("--on-arrival", choices=ON_ARRIVAL, default=None,
+                        help="after the last goal: plan on to it (plan) or, as Algorithm "
+                        "2's while-not-arrived, give the env's rest action while within the "
+                        "radius (stop); default the env's protocol (stop for the reacher, "
+                        "else plan)")
+    parser.add_argument("--approach", type=float, default=None, metavar="G",
+                        help="rest on the way in whenever the last step moved more than G "
+                        "times the distance left (0: off; default the env's protocol: 0.25 "
+                        "for the reacher, else 0)")

@@ -18,9 +18,10 @@ import sys
 
 from sags_brax.commands.args import UsageError, check_count
 from sags_brax.commands.figures import parse_list
-from sags_brax.compare import command_line, compare
+from sags_brax.compare import compare
 from sags_brax.config import parse_override
 from sags_brax.methods import METHODS
+from sags_brax.provenance import command_line
 
 
 def add_parser(sub) -> None:

@@ -9,7 +9,14 @@ import sys
 
 from sags_brax import render
 from sags_brax.agent import load
-from sags_brax.commands.args import UsageError, check_count, check_number, parse_vector
+from sags_brax.commands.args import (
+    UsageError,
+    check_count,
+    check_number,
+    parse_point,
+    parse_vector,
+    parse_waypoints,
+)
 
 EPILOG = """what is filmed (any mix; each gives one rollout, tiled or in sequence):
   --skill W        a skill w = A * C, comma separated, one entry per skill (repeatable;
@@ -17,8 +24,9 @@ EPILOG = """what is filmed (any mix; each gives one rollout, tiled or in sequenc
   --random N       N random skills (C uniform +-1, A as in training); the default
                    when nothing else is asked for is --random 4
   --goal P         plan zero-shot to a point of the env's position plane: x,y (in
-                   [-1, 1]^2 for amoeba and planar; any point for ant, humanoid), x for
-                   halfcheetah (repeatable)
+                   [-1, 1]^2 for amoeba and planar; in the disc of radius 0.21 for the
+                   reacher's fingertip; any point for ant, humanoid), x for halfcheetah
+                   (repeatable)
   --waypoints ...  plan through "P P ..." in order (repeatable)
 
 Arena bodies (amoeba, planar) are filmed by fixed cameras framing [-1, 1]^2 (top,
@@ -67,7 +75,8 @@ def add_parser(sub) -> None:
     r.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: "
                    "greedy; default 0.01)")
     r.add_argument("--radius", type=float, default=None, help="arrival radius of goals and "
-                   "waypoints (default the env's: 0.05 amoeba, planar; 1.0 ant)")
+                   "waypoints (default the env's: 0.05 amoeba, planar; 0.02 reacher; 1.0 "
+                   "ant)")
     r.add_argument("--rule", default="direction", help="attention rule for planning: "
                    "direction, paper, argmax")
     r.add_argument("--no-trail", action="store_true", help="do not draw the path")
@@ -83,29 +92,6 @@ def _skills(texts: list[str]) -> list[list[float]]:
     return out
 
 
-def _route_items(text: str) -> list[str]:
-    items = text.replace(";", " ").split()
-    if not items:
-        raise UsageError(f"malformed waypoints {text!r}: expected \"x,y x,y ...\"")
-    return items
-
-
-def parse_point(text: str, spec, what: str = "goal") -> list[float]:
-    """A point of ``spec``'s position plane from ``"x,y"`` (``"x"`` for a 1-D plane), else a
-    one-line ``UsageError`` (the bounds are checked by the renderer)."""
-    p = spec.position_size
-    v = parse_vector(text, what)
-    if len(v) != p:
-        raise UsageError(f"malformed {what} {text!r}: expected {','.join(spec.position_names)}"
-                         f" ({p} number{'s' if p > 1 else ''}) for {spec.name}")
-    return v
-
-
-def parse_route(text: str, spec) -> list[list[float]]:
-    """Waypoints ``"P P ..."`` (points of ``spec``'s position plane, in order)."""
-    return [parse_point(t, spec, "waypoint") for t in _route_items(text)]
-
-
 def run(args) -> int:
     check_count("--steps", args.steps)
     check_number("--alpha", args.alpha)
@@ -113,10 +99,9 @@ def run(args) -> int:
         check_number("--radius", args.radius, positive=True)
     skills = _skills(args.skill)
     for g in args.goal:  # the syntax now; the number of entries once the env is known
-        parse_vector(g, "goal")
+        parse_point(g)
     for w in args.waypoints:
-        for t in _route_items(w):
-            parse_vector(t, "waypoint")
+        parse_waypoints(w)
     start = parse_vector(args.start, "start") if args.start else None
     random = args.random
     if random is None:
@@ -132,8 +117,8 @@ def run(args) -> int:
 
     agent = load(args.run)
     spec = agent.spec
-    goals = [parse_point(g, spec) for g in args.goal]
-    routes = [parse_route(w, spec) for w in args.waypoints]
+    goals = [parse_point(g, "goal", spec) for g in args.goal]
+    routes = [parse_waypoints(w, spec) for w in args.waypoints]
     res = render.render_agent(
         agent, out, skills=skills or None, random=random, goal=goals or None,
         waypoints=routes or None, steps=args.steps, alpha=args.alpha, seed=args.seed,

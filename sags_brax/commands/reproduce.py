@@ -39,13 +39,16 @@ from sags_brax.commands.figures import ALLOWED_FORMATS, parse_list
 # are re-exported here.
 from sags_brax.commands.reproduce_claims import claims  # noqa: F401
 from sags_brax.commands.reproduce_report import table, write_report  # noqa: F401
-from sags_brax.compare import command_line, provenance
 from sags_brax.composition import skill_geometry
 from sags_brax.config import DEFAULT_Q_UPDATES, Config, parse_override
-from sags_brax.evaluation import evaluate
+from sags_brax.errors import InputError
+from sags_brax.evaluation import evaluate, goal_metrics
 from sags_brax.fileio import atomic_write
+from sags_brax.provenance import command_line, provenance
+from sags_brax.report import report as write_page
+from sags_brax.rundir import RunDir
 from sags_brax.runner import train
-from sags_brax.viz import figure_name, paper_figures, read_metrics, training_curves
+from sags_brax.viz import figure_name, paper_figures, training_curves
 
 DEFAULT_SKILLS = (2, 8)
 RUNS_DIR = os.path.join("runs", "reproduce")
@@ -151,9 +154,8 @@ def planning_sweep(agent, alphas=SWEEP_ALPHAS, goals: int = 100, steps: int = 40
     out = {}
     for a in alphas:
         recs, reached = batched.plans(agent, g[:, None], steps, a, radius, key=k_run)
-        final = np.linalg.norm(recs["pos"][:, -1] - g, axis=-1)
-        out[f"{a:g}"] = {"goal_hit": float(np.mean(reached[:, 0] >= 0)),
-                         "goal_end": float(np.mean(final < radius))}
+        res = goal_metrics(recs["pos"], g, reached[:, 0], radius, steps)
+        out[f"{a:g}"] = {k: res[k] for k in ("goal_hit", "goal_end")}
     return out
 
 
@@ -178,19 +180,17 @@ def measure(agent, seed: int) -> dict:
 
 def _finished_run(run_dir: str, config):
     """The agent of a finished run in ``run_dir`` made with ``config``, or None."""
+    run = RunDir(run_dir)
     try:
-        with open(os.path.join(run_dir, "config.json")) as fh:
-            if json.load(fh) != config.to_dict():
-                return None
-        with open(os.path.join(run_dir, "eval.json")) as fh:
-            ev = json.load(fh)
+        if run.config().to_dict() != config.to_dict():
+            return None
+        ev = run.eval()
         if ev.get("iterations") != config.iterations:
             return None
         agent = load(run_dir)
-    except (OSError, ValueError):
+    except (OSError, ValueError):  # RunDirError and ConfigError are ValueErrors
         return None
-    agent.metrics = read_metrics(run_dir)
-    agent.eval = ev
+    agent.metrics, agent.eval = run.metrics(), ev
     return agent
 
 
@@ -248,6 +248,8 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
                 clock.log(f"n={n} seed {seed}: training {cfg.iterations} iterations "
                           f"-> {run_dir}")
                 agent = train(cfg, run_dir, force=True, progress=progress)
+                RunDir(run_dir).add_provenance({k: v for k, v in prov.items()
+                                                if k != "eval_seeds"})
             t_train = time.time() - t0
             done += 1
             if not reused and done == 1 and total > 1:
@@ -268,6 +270,7 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
                     formats=formats if first else ("png",), note=clock.log)
             rec["measure_s"] = round(time.time() - t1, 1)
             runs.append(rec)
+            _run_page(run_dir, clock)
             clock.log(f"n={n} seed {seed}: {_summary(rec)} "
                       f"({rec['measure_s']:.0f} s measuring and drawing)")
         res["runs"][str(n)] = runs
@@ -289,6 +292,15 @@ def reproduce(seeds, skills=DEFAULT_SKILLS, iterations=None, env="amoeba", overr
     report = write_report(res, out)
     clock.log(f"done in {res['wall_time_s'] / 60:.1f} min: {report}")
     return res
+
+
+def _run_page(run_dir: str, clock: _Clock) -> None:
+    """The run's page (``sags_brax.report``, without figures or video: the report's
+    figures are drawn apart), which REPORT.md links; a failure is a line of the log."""
+    try:
+        write_page(run_dir, figures=False, video=False)
+    except InputError as e:
+        clock.log(f"no page for {run_dir}: {e}")
 
 
 def eval_seeds(res: dict) -> dict:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sags_brax.stats import mean_std
+
 ONE = "{:.1f}"
 
 # Verdict thresholds: written into the report next to each verdict.
@@ -36,14 +38,6 @@ PASSES = ("supported", "converged")    # a verdict that passes its claim's rule
 PARTLY = "partly supported"
 NOT_SHOWN = "not shown"
 NO_UNTRAINED = "no untrained reference"
-
-
-def mean_std(values):
-    """``(mean, sample std)`` of the finite values (std 0 for one, nan for none)."""
-    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], np.float64)
-    if not len(v):
-        return float("nan"), float("nan")
-    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
 
 
 # ---------------------------------------------------------------- measuring records

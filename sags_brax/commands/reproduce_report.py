@@ -8,9 +8,11 @@ from __future__ import annotations
 import math
 import os
 
-from sags_brax.commands.reproduce_claims import DUP_DEG, NOT_SHOWN, mean_std
-from sags_brax.compare import provenance_line
+from sags_brax.commands.reproduce_claims import DUP_DEG, NOT_SHOWN
 from sags_brax.fileio import atomic_write
+from sags_brax.provenance import provenance_line
+from sags_brax.report import PAGE_NAME
+from sags_brax.stats import STD_NAME, mean_std
 
 
 # ------------------------------------------------------------------------- the table
@@ -112,6 +114,15 @@ def _rel(path: str, out: str) -> str:
     return os.path.relpath(path, out).replace(os.sep, "/")
 
 
+def page_links(runs: list[dict], out: str) -> str:
+    """A line linking each run's page that exists (``sags-brax report``), relative to
+    the report folder ``out``; empty if none does."""
+    links = [f"[seed {r['seed']}]({_rel(os.path.join(r['run_dir'], PAGE_NAME), out)})"
+             for r in runs if r.get("run_dir")
+             and os.path.isfile(os.path.join(r["run_dir"], PAGE_NAME))]
+    return f"Each run's page (`sags-brax report`): {', '.join(links)}." if links else ""
+
+
 def _untrained_cell(c: dict) -> str:
     """The untrained agent's numbers and its verdict by the claim's rule."""
     uv = c.get("untrained_verdict")
@@ -153,10 +164,12 @@ def write_report(res: dict, out: str) -> str:
          "heading turns monotonically along the shorter arc, and the mean error against "
          "the linearly interpolated heading, over the interpolations whose endpoint "
          "headings are 20° to 170° apart (comp. scored = their fraction; an agent that "
-         "ignores its skill has none). Mean ± sample std over seeds; the untrained "
+         f"ignores its skill has none). Mean ± {STD_NAME} over seeds; the untrained "
          "row is a freshly initialised agent, the chance level.", ""]
     for n in res["skills"]:
         L += [f"### n = {n}", "", table(res, n), ""]
+        links = page_links(res["runs"][str(n)], out)
+        L += [links, ""] if links else []
     L += ["## The paper's claims, measured", "",
           "Each claim's rule is applied to the trained runs (*measured*) and to the "
           "untrained agent of the same n (*untrained*: its numbers and verdict). A claim "

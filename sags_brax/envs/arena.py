@@ -30,10 +30,12 @@ def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
     ``velocity_fn``, ``xy_vel`` (position and velocity; a goal asks for zero velocity)."""
     kinds = ("xy", "obs") + (("xy_vel",) if velocity_fn is not None else ())
     pos = lambda s: pose_fn(s)[..., :2]
+    rest = None
     if feature == "xy":
         feats, names, zero = pos, ("x", "y"), ()
     elif feature == "obs":
         feats, names, zero = obs_features, ("x", "y", "cos th", "sin th"), ()
+        rest = (0.0, 0.0, 1.0, 0.0)  # heading 0
     elif feature == "xy_vel" and velocity_fn is not None:
         feats = lambda s: jnp.concatenate([pos(s), velocity_fn(s)], axis=-1)
         names, zero = ("x", "y", "vx", "vy"), (2, 3)
@@ -41,7 +43,8 @@ def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
         raise feature_error(name, feature, kinds)
     return TaskSpec(name=name, feature=feature, feature_names=names, features=feats,
                     position_names=("x", "y"), position=pos, goal_dims=(0, 1),
-                    zero_dims=zero, bounds=BOUNDS, protocol=ARENA_PROTOCOL, render=render)
+                    zero_dims=zero, bounds=BOUNDS, protocol=ARENA_PROTOCOL, render=render,
+                    rest_features=rest)
 
 
 # (move, turn) for each of the 9 discrete actions: the fixed 3 x 3 table {-1, 0, 1}^2.

@@ -25,6 +25,12 @@ indexes an observation to find a position or assumes an arena.
 - ``protocol``: the eval defaults that follow from the bounds and scale (goal
   distribution, arrival radius, planning budget, coverage cell size, rollout lengths).
 - ``render``: what filming needs (the MuJoCo model, ``qpos`` of a state, cameras).
+- ``up_cosine(qpos) -> [...]``: the cosine between the body's up axis and vertical at
+  each record of a rollout's ``qpos`` (``None``: no body that can fall); ``upright``
+  counts a step as standing within 60 degrees.
+- ``rest_features``: the features of the body at rest, where a latent field is drawn
+  with the position entries set per point (``None``: zeros; the arena's ``obs``: heading
+  0, ``cos th = 1``).
 - ``rest(state) -> action``: what the body is given while it stays at a goal
   (Algorithm 2's ``while not arrived``; ``None``: all zeros, no thrust or torque; an arm
   with momentum brakes instead).
@@ -110,6 +116,9 @@ class RenderSpec:
     frame: tuple[float, float, float, float] | None = None
 
 
+UPRIGHT_COSINE = 0.5  # cos 60 degrees: ``TaskSpec.upright``'s bound
+
+
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
     name: str
@@ -128,6 +137,23 @@ class TaskSpec:
     render: RenderSpec | None = None
     start_names: tuple[str, ...] = ("x", "y", "heading")
     rest: Callable[[Any], jax.Array] | None = None
+    up_cosine: Callable[[np.ndarray], np.ndarray] | None = None
+    rest_features: tuple[float, ...] | None = None
+
+    def field_base(self) -> jax.Array:
+        """The features a latent field is drawn on, the position entries (``goal_dims``)
+        then set per point: the body at rest (``rest_features``; default zeros)."""
+        if self.rest_features is None:
+            return jnp.zeros((self.feature_size,), jnp.float32)
+        return jnp.asarray(self.rest_features, jnp.float32)
+
+    def upright(self, qpos: np.ndarray) -> np.ndarray | None:
+        """Whether the body stands at each record of ``qpos`` ``[..., nq]`` (the
+        rollouts' ``qpos``): its up axis within 60 degrees of vertical (``up_cosine`` >=
+        0.5); ``None`` where the env has no body that can fall (``up_cosine`` unset)."""
+        if self.up_cosine is None:
+            return None
+        return np.asarray(self.up_cosine(np.asarray(qpos))) >= UPRIGHT_COSINE
 
     def rest_action(self, state, action: jax.Array) -> jax.Array:
         """The rest action in ``state``, shaped as ``action`` (``rest``, default zeros)."""
@@ -273,6 +299,85 @@ class TaskSpec:
         side = (hi - lo) / np.maximum(np.round((hi - lo) / self.protocol.cell), 1)
         a, b = lo + idx * side, lo + (idx + 1) * side
         return np.linalg.norm(np.clip(0.0, a, b), axis=-1) <= self.reach
+
+    # -- what the eval's numbers mean here --
+    def metric_meanings(self, protocol: EvalProtocol | None = None) -> dict[str, str]:
+        """One sentence per metric of ``sags_brax.evaluation`` that is about the env
+        (coverage, displacement, goals, tours; not the method's ``log_q``), in this env's
+        plane, units and ``protocol`` (default the spec's). Goals and tours are left out
+        where the env cannot plan or the protocol has none."""
+        p = self.protocol if protocol is None else protocol
+        rollouts = (f"{p.coverage_skills} random skills rolled out {p.coverage_steps} steps "
+                    f"from the start ({_acting(p.coverage_alpha)})")
+        out = {"coverage": self._coverage_meaning(p, rollouts),
+               "coverage_cells": f"the number of cells of side {p.cell:g} of the "
+                                 f"{self._plane()} that {rollouts} visit",
+               "displacement": "the mean distance from the start at the end of those "
+                               "rollouts"}
+        if not (self.can_plan and p.goals > 0):
+            return out
+        out["goal_hit"] = (f"the fraction of {p.goals} goals ({self._goals_meaning(p)}) "
+                           f"that the closed-loop planner ({_acting(p.plan_alpha)}), started "
+                           f"afresh for each, comes within {p.radius:g} of at any of "
+                           f"{p.goal_steps} steps")
+        out["goal_end"] = (f"the fraction of those goals it is within {p.radius:g} of at the "
+                           f"last step; {_after_arrival(p)}")
+        out["goal_dist"] = "the mean distance to the goal at the last step"
+        out["goal_steps"] = (f"the mean steps to the first arrival (a miss counts "
+                             f"{p.goal_steps})")
+        if p.tours > 0:
+            out["waypoint_done"] = (f"the fraction of {p.tours} tours of {p.tour_waypoints} "
+                                    "random waypoints (drawn as the goals) that the planner "
+                                    f"completes in order within {p.tour_steps} steps")
+        return out
+
+    def _coverage_meaning(self, p: EvalProtocol, rollouts: str) -> str:
+        if self.bounds is None:
+            return (f"the number of cells of side {p.cell:g} that {rollouts} visit "
+                    "(unbounded plane: a count, METRA's measure)")
+        if self.reach is not None:
+            return (f"the fraction of the {self.total_cells} cells of side {p.cell:g} that "
+                    f"meet the disc of reach (radius {self.reach:g} about the root) visited "
+                    f"by {rollouts}")
+        return (f"the fraction of the {self.total_cells} cells of side {p.cell:g} of the "
+                f"arena {self._box(1.0)} that {rollouts} visit")
+
+    def _goals_meaning(self, p: EvalProtocol) -> str:
+        if p.goal_distance is None:
+            return f"drawn uniformly in {self._box(p.goal_range)}"
+        lo, hi = p.goal_distance
+        origin = "the origin" if self.goal_origin is None else \
+            f"({', '.join(f'{v:g}' for v in self.goal_origin)})"
+        way = "ahead or behind" if self.position_size == 1 else "in a uniform direction"
+        within = f", inside the reach of {self.reach:g}" if self.reach is not None else ""
+        return f"at a distance uniform in [{lo:g}, {hi:g}] from {origin}, {way}{within}"
+
+    def _plane(self) -> str:
+        names = self.position_names
+        return f"{names[0]} axis" if len(names) == 1 else f"({', '.join(names)}) plane"
+
+    def _box(self, shrink: float) -> str:
+        """The arena, shrunk about its middle by ``shrink``, as ``x in [a, b], y in [c, d]``."""
+        lo, hi = (np.asarray(b, np.float64) for b in self.bounds)
+        mid, half = (lo + hi) / 2, (hi - lo) / 2 * shrink
+        return ", ".join(f"{n} in [{m - h:g}, {m + h:g}]" for n, m, h in
+                         zip(self.position_names, mid, half, strict=True))
+
+
+def _acting(alpha: float) -> str:
+    return "deterministic" if alpha == 0 else f"acting at temperature {alpha:g}"
+
+
+def _after_arrival(p: EvalProtocol) -> str:
+    if p.on_arrival == "stop":
+        text = ("after arriving the body gets the env's rest action while within the "
+                "radius (Algorithm 2's while-not-arrived)")
+    else:
+        text = "after arriving the planner goes on planning to the goal, so it must stay"
+    if p.approach > 0:
+        text += (f"; it also rests on the way in whenever its last step was more than "
+                 f"{p.approach:g} times the distance left")
+    return text
 
 
 def _point(p: np.ndarray) -> str:

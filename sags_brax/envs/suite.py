@@ -23,6 +23,7 @@ from types import MappingProxyType
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from brax import envs as brax_envs
 from brax.envs.base import Env, State
 
@@ -57,17 +58,17 @@ PROTOCOLS = {
                                      goal_steps=100, coverage_steps=100),
 }
 
-# Config fields that differ for the suite (``Config.for_env``): SAC-sized networks (2 x 256,
-# batch 256, lr 3e-4 as Brax's SAC), a 10^6-transition buffer, Polyak targets, normalised
-# observations, the temperature tuned to a target entropy of 0 nats (about 0.24 of action
-# noise per dimension: exploration kept, where -action_size let it collapse while the
-# rewards were still near 0), 64 episodes of 200 steps and 512 gradient steps per
-# iteration (one per 25 env steps; the updates bound the time on a CPU), the SAGS encoder
-# at its default 3e-6, 1/100 of the policy's rate (DESIGN.md; Amoeba's is 1/333; the other
-# methods' at theirs), discount 0.95, 200 iterations (2.6M env steps: about 30 minutes on
-# 2 cores). The latent and reward scales stay Config's (10 and 100, tuned on Amoeba): 2.5
-# and 400, a reward with the same linear term and 1/16 of its quadratic one, did no better
-# on Ant (docs/suite.md, "Why Ant stands still").
+# Config fields that differ for the suite (``Config.for_env``): SAC-sized networks (2 x
+# 256, batch 256, lr 3e-4 as Brax's SAC), a 10^6-transition buffer, Polyak targets,
+# normalised observations, the temperature tuned to a target entropy of 0 nats (about 0.24
+# of action noise per dimension: exploration kept, where -action_size let it collapse
+# while the rewards were still near 0), 64 episodes of 200 steps and 512 gradient steps
+# per iteration (one per 25 env steps; the updates bound the time on a CPU), the SAGS
+# encoder at its default 3e-6, 1/100 of the policy's rate (docs/amoeba.md's defaults:
+# Amoeba's is 1/333; the other methods' at theirs), discount 0.95, 200 iterations (2.6M
+# env steps: about 30 minutes on 2 cores). The latent and reward scales stay Config's (10
+# and 100, tuned on Amoeba): 2.5 and 400, a reward with the same linear term and 1/16 of
+# its quadratic one, did no better on Ant (docs/suite.md, "Why Ant stands still").
 TRAIN_DEFAULTS = MappingProxyType(dict(
     num_envs=64, episode_length=200, hidden_layers=2, hidden_size=256, lr=3e-4,
     discount=0.95, batch_size=256, q_updates=512, buffer_size=1_000_000, alpha=0.1,
@@ -90,10 +91,22 @@ GPU_PRESET = MappingProxyType(dict(
     keep_checkpoints=400))
 
 
+def brax_classes() -> dict[str, type]:
+    """Brax's registry of env classes by name. Brax offers no public way to list its envs
+    or to get a class without building it (``brax.envs.get_environment`` builds), so this
+    reads the private ``brax.envs._envs``, here alone; ``tests/test_suite.py`` fails
+    loudly if it moves."""
+    registry = getattr(brax_envs, "_envs", None)
+    if not isinstance(registry, dict):
+        raise RuntimeError("brax.envs._envs is gone: this Brax moved its registry; "
+                           "sags_brax.envs.suite.brax_classes must read it elsewhere")
+    return registry
+
+
 def brax_names(own=("amoeba", "planar")) -> tuple[str, ...]:
     """Brax's registered envs but ``own`` (ours, registered with Brax too) and ``fast``
     (Brax's test env)."""
-    return tuple(sorted(n for n in brax_envs._envs if n not in (*own, "fast")))
+    return tuple(sorted(n for n in brax_classes() if n not in (*own, "fast")))
 
 
 def features_of(name: str) -> tuple[str, ...]:
@@ -126,13 +139,13 @@ class SuiteEnv(Env):
 
     def __init__(self, name: str, features: str | None = None, backend: str | None = None,
                  random_start: bool = True, terminate: bool = False, **kwargs):
-        if name not in brax_envs._envs:
+        if name not in brax_classes():
             raise InputError(f"unknown env {name!r}; allowed: {', '.join(brax_names())}")
         backend = backend or DEFAULT_BACKEND.get(name, "mjx")
         if backend not in BACKENDS:
             raise InputError(f"unknown backend {backend!r} for {name}; allowed: "
                              f"{', '.join(BACKENDS)}")
-        cls = brax_envs._envs[name]
+        cls = brax_classes()[name]
         params = inspect.signature(cls.__init__).parameters
         opts = dict(kwargs)
         if "terminate_when_unhealthy" in params:
@@ -195,7 +208,8 @@ class SuiteEnv(Env):
             protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
             render=RenderSpec(lambda: self.sys.mj_model,
                               lambda s: s.pipeline_state.q, ("track", "side"), track=True),
-            start_names=self._start_names(pos_names if feature in kinds else ("x", "y")[:p]))
+            start_names=self._start_names(pos_names if feature in kinds else ("x", "y")[:p]),
+            up_cosine=up_cosine(self.sys.mj_model))
 
     def _start_names(self, torso: tuple[str, ...]) -> tuple[str, ...]:
         """What ``reset_at`` sets: the first entries of ``q``, the torso's position where
@@ -269,6 +283,28 @@ class SuiteEnv(Env):
     @property
     def sys(self):
         return self._env.sys
+
+
+def up_cosine(mj: mujoco.MjModel):
+    """``qpos [..., nq] -> cos`` of the angle between the root body's up axis and vertical,
+    read off the model's root joints: a free joint's quaternion (ant, humanoid: ``w, x, y,
+    z`` at ``qpos[3:7]``, up-axis z-component ``1 - 2 (x^2 + y^2)``), or a planar body's
+    pitch hinge about y (halfcheetah, hopper, walker2d: ``cos(qpos[k])``). ``None`` for a
+    model with neither (an arm, a swimmer: nothing to fall over)."""
+    if mj.njnt == 0:
+        return None
+    if mj.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE:
+        k = int(mj.jnt_qposadr[0]) + 3
+        return lambda q: 1.0 - 2.0 * (q[..., k + 1] ** 2 + q[..., k + 2] ** 2)
+    root = mj.jnt_bodyid[0]
+    for j in range(mj.njnt):
+        if mj.jnt_bodyid[j] != root:
+            break
+        if (mj.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+                and abs(abs(float(mj.jnt_axis[j][1])) - 1.0) < 1e-6):
+            k = int(mj.jnt_qposadr[j])
+            return lambda q: np.cos(q[..., k])
+    return None
 
 
 def _finite(x) -> jax.Array:

@@ -23,15 +23,18 @@ A method, built by ``make_method(config)``, offers:
   (``can_plan``; DIAYN has none, and its goal row is best-of-K, ``sags_brax.evaluation``);
 - ``basis_skills(n)``: the skills of the skill-path figure.
 
-``config.method`` picks one; ``METHOD_DEFAULTS`` are the config fields whose defaults
-depend on it (``Config`` resolves an unset ``reward_scale`` / ``encoder_lr`` from them).
+``config.method`` picks one by name from ``REGISTRY``; ``METHOD_DEFAULTS`` are the config
+fields whose defaults depend on it (``Config`` resolves an unset ``reward_scale`` /
+``encoder_lr`` from them). ``register(name, cls, defaults)`` adds one: the seam through
+which the oracle probes (``sags_brax.methods.oracle``) enter, and a user's own method.
 """
 
 from __future__ import annotations
 
-from sags_brax.methods import diayn, metra, sags
+from sags_brax.methods import diayn, metra, oracle, sags
 
-METHODS = ("sags", "diayn", "metra")
+METHODS = ("sags", "diayn", "metra")  # the skill-discovery methods (``compare``'s)
+PROBES = ("oracle_direction", "oracle_forward")  # fixed rewards: probes of the learner
 
 # reward_scale: SAGS's reward is ~0.01 per step before its scale (mean |r| about 1 after);
 # DIAYN's and METRA's are used unscaled, as in their papers. encoder_lr: SAGS's tuned rate
@@ -43,11 +46,29 @@ METHOD_DEFAULTS = {
     "metra": {"reward_scale": 1.0, "encoder_lr": 1e-4},
 }
 
-
-def make_method(config):
-    """The method of ``config.method``."""
-    cls = {"sags": sags.SAGS, "diayn": diayn.DIAYN, "metra": metra.METRA}[config.method]
-    return cls(config)
+REGISTRY: dict[str, type] = {}
 
 
-__all__ = ["METHODS", "METHOD_DEFAULTS", "make_method"]
+def register(name: str, cls: type, defaults: dict | None = None) -> None:
+    """Make ``cls`` the method called ``name`` (``config.method``); ``defaults``: the config
+    fields its unset ``reward_scale`` / ``encoder_lr`` resolve to (SAGS's where omitted).
+    ``cls(config, env=None)`` builds it; ``env`` is the env it trains on."""
+    REGISTRY[name] = cls
+    METHOD_DEFAULTS[name] = {**METHOD_DEFAULTS["sags"], **(defaults or {})}
+
+
+register("sags", sags.SAGS)
+register("diayn", diayn.DIAYN, METHOD_DEFAULTS["diayn"])
+register("metra", metra.METRA, METHOD_DEFAULTS["metra"])
+# the oracles' reward is a velocity in m/s, used unscaled
+register("oracle_direction", oracle.OracleDirection, {"reward_scale": 1.0})
+register("oracle_forward", oracle.OracleForward, {"reward_scale": 1.0})
+
+
+def make_method(config, env=None):
+    """The method of ``config.method`` (``env``: the env it trains on, for methods that
+    read it, such as the oracles' control step)."""
+    return REGISTRY[config.method](config, env)
+
+
+__all__ = ["METHODS", "METHOD_DEFAULTS", "PROBES", "REGISTRY", "make_method", "register"]

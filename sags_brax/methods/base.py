@@ -15,7 +15,7 @@ class Method:
     name = "base"
     can_plan = True
 
-    def __init__(self, config):
+    def __init__(self, config, env=None):  # env: the env it trains on (unused here)
         self.config = config
         self.n = config.skills
         self.net = MLP(hidden=(config.hidden_size,) * config.hidden_layers, out=config.skills)

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from sags_brax.errors import InputError
-from sags_brax.render.common import RenderError, resolve
+from sags_brax.render.common import RenderError
 from sags_brax.render.scene import on_floor
 
 
@@ -50,11 +50,9 @@ class Clip:
         return dataclasses.replace(self, qpos=self.qpos[:n], pos=self.pos[:n])
 
 
-def check_points(points, what: str, spec=None) -> np.ndarray:
-    """``[k, P]`` finite points of ``spec``'s position plane inside its bounds (default the
-    planar body's arena), else a one-line ``RenderError``."""
-    if spec is None:
-        spec, _ = resolve("planar")
+def check_points(points, what: str, spec) -> np.ndarray:
+    """``[k, P]`` finite points of ``spec``'s position plane inside its bounds, else a
+    one-line ``RenderError``."""
     try:
         return spec.check_points(points, what).astype(np.float64)
     except InputError as e:

@@ -114,7 +114,7 @@ def prepare(rollouts, goals, waypoints, env, radius, camera, layout, cols):
     return spec, obj, model, clips
 
 
-def render_frames(rollouts, goals=None, waypoints=None, *, env="planar", width: int = 320,
+def render_frames(rollouts, goals=None, waypoints=None, *, env, width: int = 320,
                   height: int = 240, camera: str | None = None, layout: str = "tile",
                   cols: int | None = None, trail: bool = True, radius: float | None = None,
                   hold: int = 10) -> np.ndarray:

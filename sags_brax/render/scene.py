@@ -114,8 +114,8 @@ def on_floor(points) -> np.ndarray:
     return a[..., :2]
 
 
-def world_to_pixel(xy, camera: str = "top", width: int = 320, height: int = 240,
-                   env="planar", z: float = 0.0, qpos=None) -> tuple[float, float]:
+def world_to_pixel(xy, camera: str = "top", width: int = 320, height: int = 240, *,
+                   env, z: float = 0.0, qpos=None) -> tuple[float, float]:
     """``(row, col)`` in a ``height x width`` frame where the floor point ``(x, y, z)``
     appears through ``camera`` of ``env`` (a name, spec or env), the body at ``qpos``
     (default the model's ``qpos0``; a tracking camera follows it). ``xy`` of a 1-D

@@ -61,7 +61,7 @@ def write_video(out_path, frames, fps: float) -> tuple[Path, int, float]:
     return out, n, t_write
 
 
-def render_poses(rollouts, out_path, goals=None, waypoints=None, *, env="planar",
+def render_poses(rollouts, out_path, goals=None, waypoints=None, *, env,
                  width: int = 320, height: int = 240, fps: float | None = None,
                  camera: str | None = None, layout: str = "tile", cols: int | None = None,
                  trail: bool = True, radius: float | None = None,
