@@ -314,6 +314,9 @@ class TaskSpec:
                                  f"{self._plane()} that {rollouts} visit",
                "displacement": "the mean distance from the start at the end of those "
                                "rollouts"}
+        if self.up_cosine is not None:
+            out["upright"] = ("the fraction of those rollouts' steps with the body's up axis "
+                              "within 60 degrees of vertical")
         if not (self.can_plan and p.goals > 0):
             return out
         out["goal_hit"] = (f"the fraction of {p.goals} goals ({self._goals_meaning(p)}) "

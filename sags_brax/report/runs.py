@@ -18,8 +18,8 @@ from sags_brax.rundir import RunDir
 
 # The eval's numbers, in the table's order; ``position_min`` / ``position_max`` are arrays
 # and ``goal_rule`` a word, shown apart.
-METRICS = ("coverage", "coverage_cells", "displacement", "goal_hit", "goal_end", "goal_dist",
-           "goal_steps", "waypoint_done", "log_q")
+METRICS = ("coverage", "coverage_cells", "displacement", "upright", "goal_hit", "goal_end",
+           "goal_dist", "goal_steps", "waypoint_done", "log_q")
 # The eval's rows: the trained agent (the JSON's top level) and its chance levels.
 ROWS = (("trained", "trained agent"), ("random_policy", "random actions"),
         ("untrained", "untrained agent"))
