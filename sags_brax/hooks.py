@@ -2,7 +2,7 @@
 
 The loop (``sags_brax.runner.run_loop``) steps the program and hands the ``Iteration``
 (the iteration's number, the program's state, the metrics of each member still going) to
-the hooks in two rounds, each an observer that never changes the members:
+the hooks in two rounds; no hook decides anything by changing a member:
 
 1. the deciders (``guard``, ``Validation``, ``Deadline``) read it and return what they
    decide, a ``Decision`` per member (it diverged, it stops here and why, metrics to add);
@@ -10,10 +10,10 @@ the hooks in two rounds, each an observer that never changes the members:
    applies them to the members (``apply``), in one place;
 2. the recorders (``MetricsLog``, ``checkpoints``, ``ProgressBar``) read the iteration as
    decided: the metrics of the members not dropped, with the added ones, and each
-   member's stop. They write files and show progress.
+   member's stop. They record (a member's log, its files) and show progress.
 
 Reordering the hooks of either round cannot change a run (``tests/test_runs.py``
-shuffles them). A hook may have a ``close()``, called when the loop ends, however it
+reverses them). A hook may have a ``close()``, called when the loop ends, however it
 ends.
 
 Only process 0 writes: a member's ``run`` is None elsewhere (and without a directory).
