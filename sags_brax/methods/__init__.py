@@ -34,19 +34,10 @@ from __future__ import annotations
 from sags_brax.methods import diayn, metra, oracle, sags
 
 METHODS = ("sags", "diayn", "metra")  # the skill-discovery methods (``compare``'s)
-PROBES = ("oracle_direction", "oracle_forward")  # fixed rewards: probes of the learner
-
-# reward_scale: SAGS's reward is ~0.01 per step before its scale (mean |r| about 1 after);
-# DIAYN's and METRA's are used unscaled, as in their papers. encoder_lr: SAGS's tuned rate
-# (docs/amoeba.md); DIAYN's discriminator at 3e-4 and METRA's phi at 1e-4, their
-# papers' learning rates.
-METHOD_DEFAULTS = {
-    "sags": {"reward_scale": 100.0, "encoder_lr": 3e-6},
-    "diayn": {"reward_scale": 1.0, "encoder_lr": 3e-4},
-    "metra": {"reward_scale": 1.0, "encoder_lr": 1e-4},
-}
 
 REGISTRY: dict[str, type] = {}
+METHOD_DEFAULTS: dict[str, dict] = {}
+SAGS_DEFAULTS = {"reward_scale": 100.0, "encoder_lr": 3e-6}
 
 
 def register(name: str, cls: type, defaults: dict | None = None) -> None:
@@ -54,13 +45,16 @@ def register(name: str, cls: type, defaults: dict | None = None) -> None:
     fields its unset ``reward_scale`` / ``encoder_lr`` resolve to (SAGS's where omitted).
     ``cls(config, env=None)`` builds it; ``env`` is the env it trains on."""
     REGISTRY[name] = cls
-    METHOD_DEFAULTS[name] = {**METHOD_DEFAULTS["sags"], **(defaults or {})}
+    METHOD_DEFAULTS[name] = {**SAGS_DEFAULTS, **(defaults or {})}
 
 
+# reward_scale: SAGS's reward is ~0.01 per step before its scale (mean |r| about 1 after);
+# DIAYN's and METRA's are used unscaled, as in their papers, and so are the oracles' (a
+# velocity in m/s). encoder_lr: SAGS's tuned rate (docs/amoeba.md); DIAYN's discriminator
+# at 3e-4 and METRA's phi at 1e-4, their papers' learning rates.
 register("sags", sags.SAGS)
-register("diayn", diayn.DIAYN, METHOD_DEFAULTS["diayn"])
-register("metra", metra.METRA, METHOD_DEFAULTS["metra"])
-# the oracles' reward is a velocity in m/s, used unscaled
+register("diayn", diayn.DIAYN, {"reward_scale": 1.0, "encoder_lr": 3e-4})
+register("metra", metra.METRA, {"reward_scale": 1.0, "encoder_lr": 1e-4})
 register("oracle_direction", oracle.OracleDirection, {"reward_scale": 1.0})
 register("oracle_forward", oracle.OracleForward, {"reward_scale": 1.0})
 
@@ -71,4 +65,4 @@ def make_method(config, env=None):
     return REGISTRY[config.method](config, env)
 
 
-__all__ = ["METHODS", "METHOD_DEFAULTS", "PROBES", "REGISTRY", "make_method", "register"]
+__all__ = ["METHODS", "METHOD_DEFAULTS", "REGISTRY", "make_method", "register"]
