@@ -5,18 +5,17 @@ variants, each on the oracle reward and on SAGS, side by side in one run (issue 
         --variant base: --variant half4x:hidden_size=128,q_updates=2048 \\
         [--methods oracle_direction,sags] [--skills 2] [--out runs/bench-learning]
 
-Every (variant, method, seed) is one ``sags-brax train --env E --max-minutes M`` with the
-variant's ``--set`` changes over the env's defaults, a checkpoint every
-``--checkpoint-every`` iterations; the jobs run ``--parallel`` at a time (default 2), each
-pinned to one core (``taskset``) with one XLA host device, so that two runs side by side
-see the same machine. Then ``scripts/coverage_curve.py`` (as many at a time) evaluates
-every checkpoint with
-the env's coverage protocol on eval seed ``--eval-seed`` (its random-policy row from the
-same eval), and the table gives, for each run, the coverage of the last checkpoint
-reached by each mark of training time (10, 20, 30 minutes; only marks within
-``--minutes``), the fraction of its last checkpoint's rollout steps with the body upright
-(``TaskSpec.upright``; the random policy's beside it), and the SAGS / oracle reward of its
-last 10 iterations.
+Every (variant, method, seed) is one ``sags-brax train --env E --max-minutes M`` with
+the variant's ``--set`` changes over the env's defaults, a checkpoint every
+``--checkpoint-every`` iterations; the jobs run ``--parallel`` at a time (default 2),
+each pinned to one core (``taskset``; ``--cores`` names them) with one XLA host device,
+so that two runs side by side see the same machine. Then ``scripts/coverage_curve.py``
+(as many at a time) evaluates every checkpoint with the env's coverage protocol on eval
+seed ``--eval-seed`` (its random-policy row from the same eval), and the table gives,
+for each run, the coverage of the last checkpoint reached by each mark of training time
+(10, 20, 30 minutes; only marks within ``--minutes``), the fraction of its last
+checkpoint's rollout steps with the body upright (``TaskSpec.upright``; the random
+policy's beside it), and the SAGS / oracle reward of its last 10 iterations.
 
 Writes ``OUT/learning.json`` (every run's curve) and ``OUT/learning.md`` (the table);
 prints the table. ``--variant NAME:`` (nothing after the colon) is the env's defaults:
@@ -54,10 +53,10 @@ def job_command(env, method, skills, seed, sets, minutes, every, out):
     return cmd
 
 
-def run_pinned(jobs, parallel: int, log_dir: str):
-    """Run ``jobs`` (``(name, argv)``), ``parallel`` at a time, the k-th slot on core k."""
+def run_pinned(jobs, cores: list[int], log_dir: str):
+    """Run ``jobs`` (``(name, argv)``), one on each of ``cores`` at a time."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1")
-    free, running = list(range(parallel)), []
+    free, running = list(cores), []
     pending = list(jobs)
     while pending or running:
         while pending and free:
@@ -136,6 +135,9 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint-every", type=int, default=10)
     p.add_argument("--eval-seed", type=int, default=1000)
     p.add_argument("--parallel", type=int, default=2)
+    p.add_argument("--cores", type=int, nargs="+", default=None,
+                   help="the cores the jobs are pinned to, one job each at a time (default "
+                   "0 .. parallel - 1; another bench beside this one takes the others)")
     p.add_argument("--out", default="runs/bench-learning")
     args = p.parse_args(argv)
     variants = [parse_variant(v) for v in args.variant]
@@ -151,11 +153,12 @@ def main(argv=None) -> int:
                 if not os.path.exists(os.path.join(run, "metrics.jsonl")):
                     jobs.append((tag, job_command(args.env, method, args.skills, seed, sets,
                                                   args.minutes, args.checkpoint_every, run)))
-    run_pinned(jobs, args.parallel, args.out)
+    cores = args.cores or list(range(args.parallel))
+    run_pinned(jobs, cores, args.out)
     curves = [(f"{os.path.basename(m['run'])}-curve", curve_command(m["run"], args.eval_seed))
               for m in meta if not os.path.exists(os.path.join(m["run"],
                                                                "coverage_curve.json"))]
-    run_pinned(curves, args.parallel, args.out)  # the checkpoints' evals, side by side too
+    run_pinned(curves, cores, args.out)  # the checkpoints' evals, side by side too
     results = []
     for m in meta:
         c = curve(m["run"])

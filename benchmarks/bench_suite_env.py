@@ -14,7 +14,7 @@ timing includes the reset (one step's worth). Printed per row: every repeat's en
 per wall second, their median, and env steps per CPU second of this process (what an
 otherwise idle machine would give on the cores this process got), then the fastest
 backend per env (by median wall rate at the first batch) next to
-``sags_brax.envs.suite.DEFAULT_BACKEND``. A backend that fails to build or compile is
+the env's default (``sags_brax.envs.suite.FACTS``). A backend that fails to build or compile is
 reported and skipped.
 """
 
@@ -28,7 +28,7 @@ import traceback
 import jax
 
 import sags_brax
-from sags_brax.envs.suite import BACKENDS, DEFAULT_BACKEND
+from sags_brax.envs.suite import BACKENDS, facts
 
 
 def make_run(name: str, backend: str, batch: int, steps: int):
@@ -113,9 +113,9 @@ def main() -> None:
     print()
     for name, per in fastest.items():
         for n, b in per.items():
-            d = DEFAULT_BACKEND.get(name, "mjx")
+            d = facts(name).backend
             agree = "agrees" if b == d else "DISAGREES"
-            print(f"fastest for {name} at {n} envs: {b} (DEFAULT_BACKEND: {d}, {agree})")
+            print(f"fastest for {name} at {n} envs: {b} (default: {d}, {agree})")
     for name, b, n, msg in failures:
         print(f"failed: {name} on {b} at {n} envs: {msg}")
 

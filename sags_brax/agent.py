@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,7 +10,7 @@ from sags_brax import batched
 from sags_brax.build import make_env, make_networks
 from sags_brax.config import Config
 from sags_brax.errors import InputError
-from sags_brax.planning import ATTENTION_RULES, make_policy
+from sags_brax.planning import check_request, make_policy, plan_settings
 from sags_brax.programs import eval_kernels, initial_params
 from sags_brax.rundir import RunDir
 
@@ -60,7 +58,7 @@ class Agent:
         for ``steps`` steps from ``start`` and return ``(w, records)`` of the one that ends
         nearest ``goal``."""
         g = self.spec.check_points(goal, "goal")
-        check_run_args(steps=steps, alpha=alpha)
+        check_request(steps=steps, alpha=alpha)
         ws, best, recs = self.nearest_skills(g, int(steps), float(alpha), key, start)
         return ws[best[0]], {k: v[best[0]] for k, v in recs.items()}
 
@@ -98,29 +96,26 @@ class Agent:
         if w.shape[0] != self.skills:
             raise InputError(f"skill w has {w.shape[0]} entries; this agent has "
                              f"{self.skills} skills")
-        check_run_args(steps=steps, alpha=alpha)
+        check_request(steps=steps, alpha=alpha)
         recs = batched.rollouts(self, w[None], int(steps), float(alpha), key, start)
         return {k: v[0] for k, v in recs.items()}
 
     def follow(self, waypoints, max_steps: int = 400, radius: float | None = None, key=None,
-               alpha: float | None = None, rule: str = "direction", start=None,
+               alpha: float | None = None, rule: str | None = None, start=None,
                on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop through ``waypoints`` (``[k, P]`` points of the position plane).
         Returns ``(records, arrived)``, arrived = every waypoint reached in order within
-        ``radius`` (default the env's eval radius). After the last waypoint the planner
-        plans on to it (``on_arrival="plan"``) or, as Algorithm 2's ``while not arrived``
-        checked at every step, rests while within the radius and plans again only if the
-        body leaves it (``"stop"``: a momentum body coasts to rest there). ``approach`` > 0
-        rests on the way in whenever the last step moved more than ``approach`` times the
-        distance left (``planning.follow_waypoints``). ``alpha`` (the acting temperature),
-        ``on_arrival`` and ``approach`` default to the env's eval protocol's."""
-        if rule not in ATTENTION_RULES:
-            raise InputError(f"unknown attention rule {rule!r}; allowed: "
-                             f"{', '.join(ATTENTION_RULES)}")
-        proto = self.spec.protocol
-        radius = proto.radius if radius is None else radius
-        alpha = proto.plan_alpha if alpha is None else alpha
-        check_run_args(steps=max_steps, alpha=alpha, radius=radius, approach=approach)
+        ``radius``. After the last waypoint the planner plans on to it
+        (``on_arrival="plan"``) or, as Algorithm 2's ``while not arrived`` checked at every
+        step, rests while within the radius and plans again only if the body leaves it
+        (``"stop"``: a momentum body coasts to rest there). ``approach`` > 0 rests on the
+        way in whenever the last step moved more than ``approach`` times the distance left
+        (``planning.follow_waypoints``). ``radius``, ``alpha`` (the acting temperature),
+        ``rule``, ``on_arrival`` and ``approach`` default to the env's eval protocol's
+        (``planning.plan_settings``)."""
+        check_request(steps=max_steps)
+        settings = plan_settings(self.spec.protocol, radius, alpha, rule, on_arrival,
+                                 approach)
         if not self.spec.can_plan:
             raise InputError(f"{self.spec.name} with features {self.spec.feature!r} cannot "
                              "plan to goals: its features do not hold the position")
@@ -128,16 +123,14 @@ class Agent:
             raise InputError(f"method {self.method.name} has no zero-shot planner; pick a "
                              "skill by rolling each out (Agent.best_skill)")
         wps = self.spec.check_points(waypoints, "waypoint")
-        recs, reached = batched.plans(self, wps[None], int(max_steps), float(alpha),
-                                      float(radius), rule, key, start, on_arrival=on_arrival,
-                                      approach=approach)
+        recs, reached = batched.plans(self, wps[None], int(max_steps), settings, key, start)
         return {k: v[0] for k, v in recs.items()}, bool(np.all(reached[0] >= 0))
 
     def reach(self, goal, max_steps: int = 400, radius: float | None = None, key=None,
-              alpha: float | None = None, rule: str = "direction", start=None,
+              alpha: float | None = None, rule: str | None = None, start=None,
               on_arrival: str | None = None, approach: float | None = None):
         """Plan closed loop to ``goal`` (a point of the position plane); ``(records,
-        arrived)``. ``alpha``, ``on_arrival`` and ``approach`` as for ``follow``."""
+        arrived)``. The settings as for ``follow``."""
         g = self.spec.check_points(goal, "goal")
         if g.shape[0] != 1:
             raise InputError(f"a goal is one point, got {g.shape[0]}")
@@ -150,25 +143,6 @@ def untrained(config: Config, env=None, seed: int | None = None) -> Agent:
     env = env if env is not None else make_env(config)
     params = initial_params(config, env, config.seed if seed is None else seed)
     return Agent(config, *params, env)
-
-
-def check_run_args(steps=None, alpha=None, radius=None, approach=None) -> None:
-    """A rollout length >= 1, an acting temperature finite and >= 0, an arrival radius
-    finite and > 0, an approach gain finite and >= 0; else a one-line ``InputError``."""
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
-                              or steps < 1):
-        raise InputError(f"steps must be a whole number >= 1, got {steps!r}")
-    if alpha is not None and not (isinstance(alpha, (int, float)) and math.isfinite(alpha)
-                                  and alpha >= 0):
-        raise InputError(f"alpha (acting temperature) must be a finite number >= 0, got "
-                         f"{alpha!r}")
-    if radius is not None and not (isinstance(radius, (int, float)) and math.isfinite(radius)
-                                   and radius > 0):
-        raise InputError(f"radius must be a finite number > 0, got {radius!r}")
-    if approach is not None and not (isinstance(approach, (int, float)) and not
-                                     isinstance(approach, bool) and math.isfinite(approach)
-                                     and approach >= 0):
-        raise InputError(f"approach must be a finite number >= 0 (0: off), got {approach!r}")
 
 
 def load(run_dir: str) -> Agent:

@@ -1,10 +1,11 @@
 """Batched rollouts, plans and latent fields for an ``Agent``, as numpy records.
 
 Figures and metrics need many rollouts at once (64 random skills, 11 interpolation steps
-for each of many skill pairs, a grid of encoder gradients). Each call here checks its
-input and runs one of the agent's kernels (``programs.eval_kernels``: a jitted ``vmap``
-over the batch, shared by every agent of the same structure, so a second seed's agent
-compiles nothing new).
+for each of many skill pairs, a grid of encoder gradients). Each call here runs one of the
+agent's kernels (``programs.eval_kernels``: a jitted ``vmap`` over the batch, shared by
+every agent of the same structure, so a second seed's agent compiles nothing new) with
+settings its caller checked (``planning.check_request`` and ``plan_settings``, at the
+public entry points); only the starts and the batch's shape are checked here.
 
 Rollouts return records (``sags_brax.planning``): dicts of numpy arrays ``obs``, ``feat``
 (the encoder's features), ``pos`` (the position plane of ``env.spec``) and, for envs that
@@ -20,32 +21,39 @@ import jax.numpy as jnp
 import numpy as np
 
 from sags_brax.errors import InputError
-from sags_brax.planning import ON_ARRIVAL
 from sags_brax.programs import eval_kernels
 
 
-def _starts(agent, start, batch: int) -> np.ndarray | jax.Array:
-    """Starts ``[batch, start_size]`` for ``env.reset_at``: the spec's default (zeros: the
-    origin, heading 0) or ``start``, one for all or one per rollout; a start of only the
-    position entries is padded with zeros."""
-    spec = agent.env.spec
+def check_start(spec, start, batch: int = 1) -> np.ndarray:
+    """Starts ``[batch, start_size]`` for ``env.reset_at`` from ``start`` (None: the spec's
+    default, the origin): one for all or one per rollout, a start of only the position
+    entries padded with zeros; finite, and inside the arena where it is a point of the
+    position plane. Else a one-line ``InputError``. The one check of a start: the rollouts
+    and plans here, and the videos before they compile (``render.check_request``)."""
     size = spec.start_size
     if start is None:  # numpy: an eager jnp.zeros is a program to compile
         return np.zeros((batch, size), np.float32)
     s = np.asarray(start, np.float32)
     if s.ndim == 1:
         s = np.broadcast_to(s, (batch, s.shape[0]))
-    if s.ndim == 2 and s.shape[-1] == spec.position_size < size \
-            and spec.start_names[:spec.position_size] == spec.position_names:
+    in_plane = spec.start_names[:spec.position_size] == spec.position_names
+    if s.ndim == 2 and s.shape[-1] == spec.position_size < size and in_plane:
         s = np.concatenate([s, np.zeros((batch, size - s.shape[-1]), np.float32)], axis=-1)
     if s.shape != (batch, size):
-        raise InputError(f"start must be {','.join(spec.start_names)} (or one per rollout), "
-                         f"got shape {s.shape}")
+        other = f" or {','.join(spec.position_names)}" if in_plane and \
+            spec.position_size < size else ""
+        raise InputError(f"start must be {','.join(spec.start_names)}{other} (or one per "
+                         f"rollout), got {np.asarray(start).tolist()}")
     if not np.all(np.isfinite(s)):
         raise InputError(f"start must be finite numbers, got {s.tolist()}")
-    if spec.start_names[:spec.position_size] == spec.position_names:  # a start in the plane
+    if in_plane:  # a start in the plane
         spec.check_points(s[:, :spec.position_size], "start")
-    return jnp.asarray(s)
+    return s
+
+
+def _starts(agent, start, batch: int) -> np.ndarray | jax.Array:
+    s = check_start(agent.env.spec, start, batch)
+    return s if start is None else jnp.asarray(s)
 
 
 def _host(tree) -> dict:
@@ -69,33 +77,20 @@ def rollouts(agent, w, steps: int, alpha: float, key=None, start=None,
     return _host(out)
 
 
-def plans(agent, waypoints, max_steps: int, alpha: float = 0.01, radius: float = 0.05,
-          rule: str = "direction", key=None, start=None, random: bool = False,
-          on_arrival: str | None = None, approach: float | None = None):
-    """Closed-loop planning for each tour of ``waypoints`` ``[B, k, P]`` (a goal: k = 1).
-    Returns numpy ``(records, reached [B, k])``, reached = the first-arrival step of each
-    waypoint or -1. ``random``: uniformly random actions instead (the chance level).
-    ``on_arrival`` (``ON_ARRIVAL``): after the last waypoint, ``plan`` on to it or
-    ``stop`` (the env's rest action while within the radius: Algorithm 2's ``while not
-    arrived``), one compiled kernel for both; ``approach`` > 0 rests on the way in when
-    moving fast for the distance left (``planning.follow_waypoints``). Both default to
-    the env's eval protocol's."""
-    proto = agent.env.spec.protocol
-    on_arrival = proto.on_arrival if on_arrival is None else on_arrival
-    approach = proto.approach if approach is None else approach
-    if on_arrival not in ON_ARRIVAL:
-        raise InputError(f"unknown on_arrival {on_arrival!r}; allowed: {', '.join(ON_ARRIVAL)}")
+def plans(agent, waypoints, max_steps: int, settings, key=None, start=None,
+          random: bool = False):
+    """Closed-loop planning for each tour of ``waypoints`` ``[B, k, P]`` (a goal: k = 1)
+    with ``settings`` (``planning.PlanSettings``, as ``planning.plan_settings`` resolved
+    and checked them). Returns numpy ``(records, reached [B, k])``, reached = the
+    first-arrival step of each waypoint or -1. ``random``: uniformly random actions
+    instead (the chance level). One compiled kernel for either ``on_arrival``."""
     wps = jnp.asarray(waypoints, jnp.float32)
-    p = agent.env.spec.position_size
-    if wps.ndim != 3 or wps.shape[-1] != p:
-        raise InputError(f"waypoints must be [batch, k, {p}], got shape {tuple(wps.shape)}")
-    b = wps.shape[0]
     key = jax.random.PRNGKey(0) if key is None else key
-    recs, reached = eval_kernels(agent).plans(agent.policy_params, agent.enc_params, wps,
-                                         key, _starts(agent, start, b),
-                                         jnp.float32(radius), jnp.float32(alpha),
-                                         jnp.bool_(random), jnp.bool_(on_arrival == "stop"),
-                                         jnp.float32(approach), max_steps=int(max_steps), rule=rule)
+    recs, reached = eval_kernels(agent).plans(
+        agent.policy_params, agent.enc_params, wps, key, _starts(agent, start, wps.shape[0]),
+        jnp.float32(settings.radius), jnp.float32(settings.alpha), jnp.bool_(random),
+        jnp.bool_(settings.on_arrival == "stop"), jnp.float32(settings.approach),
+        max_steps=int(max_steps), rule=settings.rule)
     return _host(recs), np.asarray(jax.device_get(reached))
 
 

@@ -29,6 +29,21 @@ DEFAULT_ITERATIONS = 250
 DEFAULT_Q_UPDATES = 200
 
 
+def _measured(key: str, fallback) -> str:
+    """Help text: what unset ``key`` resolves to, read off the registry's schedules (at
+    the default 8 skills with sags: where each env has one), else ``fallback``."""
+    got = [(n, v) for n in envs.ENV_NAMES
+           if (v := envs.info(n).schedule(8, "sags").get(key)) is not None]
+    return "".join(f"{v} for {n} at 8 skills with sags, " for n, v in got) + \
+        f"else {fallback}"
+
+
+def _first_checks() -> str:
+    """Help text: each stopping env's first check (``StoppingRule.first_check``)."""
+    return ", ".join(f"{i.stopping.first_check} for {n}" for n, i in envs.REGISTRY.items()
+                     if i.stopping is not None)
+
+
 def resolved_schedule(env: str, skills: int, method: str) -> dict:
     """What unset ``iterations``, ``q_updates`` and ``stop_every`` resolve to for ``env``
     at ``skills`` skills with ``method``."""
@@ -54,6 +69,13 @@ class Config:
                              kind=str)
     terminate: bool = _f(False, "keep Brax's early termination (suite envs; off: whole "
                          "episodes)")
+    end_on_flip: bool = _f(False, "end a training episode once the body has fallen over "
+                           "(its up axis past 60 degrees from vertical: frozen, reward 0 "
+                           "after); suite bodies that can fall (ant, humanoid, halfcheetah, "
+                           "...); the eval's rollouts stay whole")
+    alive_bonus: float = _f(0.0, "added to the reward of every training step of an episode "
+                            "that has not ended (end_on_flip, terminate): a survival reward, "
+                            "as Brax's healthy_reward; 0: off", lo=0.0, hi=1e6)
     method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra, or a "
                      "probe of the learner on a fixed reward: oracle_direction, "
                      "oracle_forward (sags_brax.methods); only the skill prior, the intrinsic "
@@ -68,14 +90,14 @@ class Config:
     # --- collection ---
     iterations: int | None = _f(None, "training iterations (collect -> policy -> encoder); "
                                 "unset: the schedule measured for the env and skill count "
-                                "(50 for Amoeba at 8 skills, else 250; "
+                                f"({_measured('iterations', DEFAULT_ITERATIONS)}; "
                                 "sags_brax.envs.EnvInfo.schedule)", lo=1, hi=10**7, kind=int)
     stop_every: int | None = _f(None, "every this many iterations (from the env's first "
-                                "check on: 30 for Amoeba) evaluate on validation goals and "
-                                "stop once the env's rule holds (its quality bar with a "
+                                f"check on: {_first_checks()}) evaluate on validation goals "
+                                "and stop once the env's rule holds (its quality bar with a "
                                 "margin; sags_brax.stopping), iterations being the ceiling; "
-                                "0: run every iteration; unset: 5 for Amoeba at 8 skills "
-                                "with sags, else 0", lo=0, hi=10**7, kind=int)
+                                "0: run every iteration; unset: "
+                                f"{_measured('stop_every', 0)}", lo=0, hi=10**7, kind=int)
     num_envs: int = _f(32, "parallel episodes per iteration", lo=1, hi=65536)
     episode_length: int = _f(200, "steps per episode", lo=1, hi=100000)
     # --- skills and reward (eq. 15) ---
@@ -117,8 +139,9 @@ class Config:
     weight_decay: float = _f(0.01, "AdamW weight decay (both networks)", lo=0.0, hi=1.0)
     batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
     q_updates: int | None = _f(None, "policy updates per iteration; unset: the number measured "
-                               "for the env and skill count (100 for Amoeba at 8 skills, "
-                               "else 200; the env's schedule)", lo=0, hi=10**6, kind=int)
+                               "for the env and skill count "
+                               f"({_measured('q_updates', DEFAULT_Q_UPDATES)}; the env's "
+                               "schedule)", lo=0, hi=10**6, kind=int)
     buffer_size: int = _f(32000, "replay buffer capacity in transitions (whole episodes)",
                           lo=1, hi=10**8)
     target_period: int = _f(100, "Q updates between hard target-network refreshes "
@@ -164,6 +187,13 @@ class Config:
                 info.check_feature(self.encoder_features)
             except InputError as e:
                 raise ConfigError(f"encoder_features: {e}") from None
+        if self.alive_bonus and not (self.end_on_flip or self.terminate):
+            raise ConfigError(f"alive_bonus: {self.alive_bonus} rewards episodes that have not "
+                              "ended, but none ends; allowed with end_on_flip or terminate "
+                              "(or alive_bonus=0)")
+        if self.end_on_flip and not info.suite:
+            raise ConfigError(f"end_on_flip: {self.env} is not a body that can fall over; "
+                              "allowed: a suite env with a free root joint or pitch hinge")
         if self.backend is not None and self.backend not in info.backends:
             raise ConfigError(f"backend: {self.env} has no backend {self.backend!r}; "
                               f"allowed: {', '.join(info.backends)}")

@@ -21,7 +21,9 @@ positions are ``env.spec.position`` (x, y; the torso's for the suite). Keys of t
   ``protocol.on_arrival = "stop"`` the body gets the env's rest action while within the
   radius, Algorithm 2's ``while not arrived``; the JSON's ``protocol`` says which);
   ``goal_dist``: mean final distance;
-  ``goal_steps``: mean steps to first arrival (a miss counts ``goal_steps``). Absent
+  ``goal_steps``: mean steps to first arrival (a miss counts ``goal_steps``);
+  ``goal_steps_straight``: the mean steps a straight line at the body's top speed needs
+  to arrive (``TaskSpec.top_speed``; ``None`` where it has none: the suite). Absent
   (``None``) where the features do not hold the position. ``goal_rule`` says how the
   skill was chosen: ``planner`` (the method's zero-shot rule: SAGS's Algorithm 2,
   METRA's ``z = dphi / ||dphi||``) or ``best_of_k`` for a method without one (DIAYN: every
@@ -44,6 +46,7 @@ import numpy as np
 from sags_brax import batched
 from sags_brax.agent import Agent, untrained
 from sags_brax.envs.spec import EvalProtocol
+from sags_brax.planning import plan_settings
 from sags_brax.programs import eval_draws
 
 __all__ = ["EvalProtocol", "coverage_fraction", "evaluate", "goal_metrics"]
@@ -65,6 +68,17 @@ def goal_metrics(pos: np.ndarray, goals: np.ndarray, reached: np.ndarray, radius
     return {"goal_hit": float(np.mean(hit)), "goal_end": float(np.mean(final < radius)),
             "goal_dist": float(np.mean(final)),
             "goal_steps": float(np.mean(np.where(hit, reached, budget)))}
+
+
+def straight_steps(spec, goals: np.ndarray, radius: float) -> float | None:
+    """The mean steps a straight line from the start at ``spec.top_speed`` needs to come
+    within ``radius`` of each of ``goals`` ``[G, P]``; None without a top speed."""
+    if spec.top_speed is None:
+        return None
+    start = np.zeros(spec.position_size) if spec.goal_origin is None else \
+        np.asarray(spec.goal_origin)
+    left = np.maximum(np.linalg.norm(goals - start, axis=-1) - radius, 0.0)
+    return float(np.mean(np.ceil(left / spec.top_speed)))
 
 
 def _spread(spec, recs: dict) -> dict:
@@ -98,26 +112,27 @@ def evaluate(agent, seed: int = 0, protocol: EvalProtocol | None = None,
     cfg = agent.config
     plan = spec.can_plan and p.goals > 0
     tours = plan and tours and p.tours > 0
+    settings = plan_settings(p) if plan else None  # the protocol's, checked
     d = _draw_program(agent, p)(jax.random.PRNGKey(seed))
     out: dict = {}
 
     def goals_and_tours(random: bool) -> dict:
         if not plan:
             return {"goal_hit": None, "goal_end": None, "goal_dist": None, "goal_steps": None,
-                    "waypoint_done": None, "goal_rule": None}
+                    "goal_steps_straight": None, "waypoint_done": None, "goal_rule": None}
         goals = np.asarray(d["goals"])
         if not random and not agent.method.can_plan:
-            return best_of_k(agent, goals[:, 0], p, d["k_plan"])
-        recs, reached = batched.plans(agent, goals, p.goal_steps, p.plan_alpha, p.radius,
-                                      p.rule, d["k_plan"], random=random,
-                                      on_arrival=p.on_arrival, approach=p.approach)
+            return {**best_of_k(agent, goals[:, 0], p, d["k_plan"]),
+                    "goal_steps_straight": straight_steps(spec, goals[:, 0], p.radius)}
+        recs, reached = batched.plans(agent, goals, p.goal_steps, settings, d["k_plan"],
+                                      random=random)
         res = goal_metrics(recs["pos"], goals[:, 0], reached[:, 0], p.radius, p.goal_steps)
+        res["goal_steps_straight"] = straight_steps(spec, goals[:, 0], p.radius)
         res["waypoint_done"] = None
         res["goal_rule"] = "random" if random else "planner"
         if tours:
-            _, t_reached = batched.plans(agent, d["tour_goals"], p.tour_steps, p.plan_alpha,
-                                         p.radius, p.rule, d["k_tour_run"], random=random,
-                                         on_arrival=p.on_arrival, approach=p.approach)
+            _, t_reached = batched.plans(agent, d["tour_goals"], p.tour_steps, settings,
+                                         d["k_tour_run"], random=random)
             res["waypoint_done"] = float(np.mean(np.all(t_reached >= 0, axis=-1)))
         return res
 

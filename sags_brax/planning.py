@@ -22,8 +22,12 @@ left (``follow_waypoints``).
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sags_brax import envs
 from sags_brax.errors import InputError
@@ -32,17 +36,81 @@ ATTENTION_RULES = ("direction", "paper", "argmax")
 ON_ARRIVAL = ("plan", "stop")  # after the last waypoint: plan on to it, or stop (Algorithm 2)
 
 
+# -- what a rollout or a plan is asked: checked once, at the public entry points -----------
+def _number(v) -> bool:
+    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            and math.isfinite(v))
+
+
+# each value's kind: (what is allowed, in words or as the choices; its test)
+ALLOWED = {
+    "steps": ("an integer >= 1", lambda v: isinstance(v, (int, np.integer))
+              and not isinstance(v, bool) and v >= 1),
+    "alpha": ("a finite number >= 0", lambda v: _number(v) and v >= 0),
+    "radius": ("a finite number > 0", lambda v: _number(v) and v > 0),
+    "approach": ("a finite number >= 0 (0: off)", lambda v: _number(v) and v >= 0),
+    "rule": (ATTENTION_RULES, lambda v: v in ATTENTION_RULES),
+    "on_arrival": (ON_ARRIVAL, lambda v: v in ON_ARRIVAL),
+}
+_CHOICE_NAMES = {"rule": "attention rule", "on_arrival": "on_arrival"}
+
+
+def check_value(kind: str, value, name: str | None = None, error=InputError):
+    """``value`` if ``ALLOWED[kind]`` allows it, else a one-line ``error`` naming it as
+    ``name`` (default ``kind``; the CLI gives its flag) and saying what is allowed."""
+    allowed, ok = ALLOWED[kind]
+    if isinstance(value, str) is isinstance(allowed, tuple) and ok(value):
+        return value
+    if isinstance(allowed, tuple):
+        raise error(f"unknown {_CHOICE_NAMES[kind]} {value!r}; allowed: {', '.join(allowed)}")
+    raise error(f"{name or kind} {value!r} is out of range; allowed: {allowed}")
+
+
+def check_request(error=InputError, **values) -> None:
+    """Every value given (not None) of a rollout or plan request, by kind (``steps=``,
+    ``alpha=``, ``radius=``, ``approach=``, ``rule=``, ``on_arrival=``): ``check_value``."""
+    for kind, value in values.items():
+        if value is not None:
+            check_value(kind, value, error=error)
+
+
+class PlanSettings(NamedTuple):
+    """How a closed-loop plan runs (``follow_waypoints``), resolved: ``plan_settings``."""
+    radius: float      # arrival within this distance in the position plane
+    alpha: float       # the acting temperature
+    rule: str          # the attention rule (``ATTENTION_RULES``)
+    on_arrival: str    # after the last waypoint (``ON_ARRIVAL``)
+    approach: float    # rest on the way in (0: off)
+
+
+def plan_settings(protocol, radius=None, alpha=None, rule=None, on_arrival=None,
+                  approach=None, error=InputError) -> PlanSettings:
+    """The env's eval ``protocol``'s planning settings with those given instead, each
+    checked (``check_value``): the one place where they are resolved."""
+    s = PlanSettings(radius=protocol.radius if radius is None else radius,
+                     alpha=protocol.plan_alpha if alpha is None else alpha,
+                     rule=protocol.rule if rule is None else rule,
+                     on_arrival=protocol.on_arrival if on_arrival is None else on_arrival,
+                     approach=protocol.approach if approach is None else approach)
+    check_request(error, **s._asdict())
+    return s._replace(radius=float(s.radius), alpha=float(s.alpha),
+                      approach=float(s.approach))
+
+
+# -- Algorithm 2 ------------------------------------------------------------------------------
+_MAGNITUDE = {  # each rule's unnormalised attention from ``dl`` and ``C = sign(dl)``
+    "direction": lambda dl, c: jnp.abs(dl),
+    "paper": lambda dl, c: jnp.abs(jax.nn.log_sigmoid(c * dl)),
+    "argmax": lambda dl, c: jax.nn.one_hot(jnp.argmax(jax.nn.log_sigmoid(c * dl), axis=-1),
+                                           dl.shape[-1]),
+}
+
+
 def plan_skill(dl: jax.Array, rule: str = "direction"):
-    """``(A, C)`` for a desired latent step ``dl`` (last axis = skills)."""
+    """``(A, C)`` for a desired latent step ``dl`` (last axis = skills), ``rule`` one of
+    ``ATTENTION_RULES`` (checked by the caller)."""
     c = jnp.where(dl < 0, -1.0, 1.0)
-    if rule == "direction":
-        mag = jnp.abs(dl)
-    elif rule == "paper":
-        mag = jnp.abs(jax.nn.log_sigmoid(c * dl))
-    elif rule == "argmax":
-        mag = jax.nn.one_hot(jnp.argmax(jax.nn.log_sigmoid(c * dl), axis=-1), dl.shape[-1])
-    else:
-        raise InputError(f"unknown attention rule {rule!r}; allowed: {', '.join(ATTENTION_RULES)}")
+    mag = _MAGNITUDE[rule](dl, c)
     total = jnp.sum(mag, axis=-1, keepdims=True)
     n = dl.shape[-1]
     a = jnp.where(total > 0, mag / jnp.where(total > 0, total, 1.0), 1.0 / n)

@@ -18,7 +18,10 @@ dict ``hp`` (``Config.hyper()``) handed to every phase: a plain run's are its co
 
 The skill prior, the reward and the encoder's objective are the method's
 (``sags_brax.methods``: SAGS's eq. 15 and J_L by default; DIAYN, METRA); "encoder" names
-whichever representation the method learns.
+whichever representation the method learns. Where training episodes can end (a suite
+body's fall, ``config.end_on_flip``, or Brax's termination), an ended episode stays
+frozen (reward 0 after), and ``config.alive_bonus`` adds a survival reward to each step
+before the end (``learned_reward``).
 """
 
 from __future__ import annotations
@@ -88,7 +91,7 @@ class Collected(NamedTuple):
     agent: Any             # the learner's state, its observation statistics updated
     buffer: EpisodeBuffer  # with the new episodes (rewards relabelled when configured)
     episodes: Episodes     # blow-ups replaced
-    reward: jax.Array      # [E, T] their rewards
+    reward: jax.Array      # [E, T] their rewards (the method's: without ``alive_bonus``)
     latent: jax.Array      # [E, T + 1, n] their latents (the encoder before this batch)
 
 
@@ -105,8 +108,8 @@ def relabel_way(cfg: Config) -> str:
 def make_trainer(config: Config, env=None, mesh=None) -> Trainer:
     """The ``Trainer`` of ``config``. ``mesh`` (``sags_brax.parallel``): the episodes of an
     iteration and every minibatch are split over its devices; the program and its result
-    are otherwise the same."""
-    env = env if env is not None else make_env(config)
+    are otherwise the same. ``env`` left out: ``make_env(config, training=True)``."""
+    env = env if env is not None else make_env(config, training=True)
     nets = make_networks(config, env)
     return Trainer(cfg=config, env=env, learner=nets.learner, method=nets.method,
                    enc_tx=nets.method.optimizer(1.0, config.weight_decay),
@@ -205,6 +208,22 @@ def rewards(tr: Trainer, enc_params, feat, a, c, scale):
     return r, lat
 
 
+def learned_reward(tr: Trainer, r, obs, next_obs):
+    """What the policy learns from: the method's reward ``r`` plus ``config.alive_bonus``
+    on every step of an episode still going (``live_steps``)."""
+    if not tr.cfg.alive_bonus:
+        return r
+    return r + tr.cfg.alive_bonus * live_steps(obs, next_obs)
+
+
+def live_steps(obs, next_obs) -> jax.Array:
+    """Whether each step is of an episode still going: an ended episode (``end_on_flip``,
+    ``terminate``: suite bodies only) stays frozen in its last state, so its steps leave
+    the observation the same to the bit, which a simulated body's live step never does
+    (its joints' velocities change)."""
+    return jnp.any(obs != next_obs, axis=-1).astype(jnp.float32)
+
+
 def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
     """Collect an iteration's episodes, drop blow-ups, reward them with the encoder as it
     was before this batch (Sec. III-E) and insert them into the buffer."""
@@ -216,11 +235,13 @@ def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
         buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action, jnp.zeros((E, T)))
         r_all, lat_all = rewards(tr, ts.enc_params, buffer.feat, buffer.a, buffer.c,
                                  hp["reward_scale"])
-        buffer = buffer.replace(reward=r_all)
+        buffer = buffer.replace(reward=learned_reward(tr, r_all, buffer.obs[:, :-1],
+                                                      buffer.obs[:, 1:]))
         r, lat = r_all[new], lat_all[new]
     else:
         r, lat = rewards(tr, ts.enc_params, ep.feat, ep.a, ep.c, hp["reward_scale"])
-        buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action, r)
+        buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action,
+                                  learned_reward(tr, r, ep.obs[:, :-1], ep.obs[:, 1:]))
     return Collected(agent=agent, buffer=buffer, episodes=ep, reward=r, latent=lat)
 
 
@@ -232,10 +253,10 @@ def update_policy(tr: Trainer, agent, buffer: EpisodeBuffer, enc_params, k_q, hp
         idx, k = xs
         batch = tr.by_row(buffer.gather(*idx))
         if tr.relabel == "batch":  # the buffer pass's rewards, for the sampled ones only
-            batch = batch._replace(reward=method.reward(
-                method.represent(enc_params, batch.feat),
-                method.represent(enc_params, batch.next_feat), batch.a, batch.c,
-                hp["reward_scale"]))
+            r = method.reward(method.represent(enc_params, batch.feat),
+                              method.represent(enc_params, batch.next_feat), batch.a, batch.c,
+                              hp["reward_scale"])
+            batch = batch._replace(reward=learned_reward(tr, r, batch.obs, batch.next_obs))
         return tr.learner.update(carry, batch, k, hp)
 
     idx = buffer.sample_indices(k_q, (cfg.q_updates, cfg.batch_size))
@@ -290,6 +311,8 @@ def collect_metrics(tr: Trainer, col: Collected) -> dict:
         "bad_episodes": jnp.sum(ep.bad).astype(jnp.float32),
         "all_bad": jnp.all(ep.bad).astype(jnp.float32),
     }
+    if tr.cfg.end_on_flip or tr.cfg.terminate:  # the fraction of steps after an end
+        m["ended"] = 1.0 - live_steps(ep.obs[:, :-1], ep.obs[:, 1:]).mean()
     score = tr.method.score(ep.a, ep.c, lat[:, 0], lat[:, -1])  # eq. 13
     if score is not None:  # (absent for METRA)
         m["log_q"] = score.mean()
@@ -305,5 +328,6 @@ def finish(ts: TrainState, d: Draws, col: Collected, agent, enc_params, enc_opt)
 
 
 __all__ = ["Collected", "Draws", "Episodes", "TrainState", "Trainer", "collect",
-           "collect_metrics", "draw", "finish", "make_train", "make_trainer", "relabel_way",
-           "rollout", "step", "update_encoder", "update_policy"]
+           "collect_metrics", "draw", "finish", "learned_reward", "live_steps", "make_train",
+           "make_trainer", "relabel_way", "rollout", "step", "update_encoder",
+           "update_policy"]

@@ -48,6 +48,7 @@ import numpy as np
 from sags_brax import batched
 from sags_brax.composition import interpolation_weights, mean_directions
 from sags_brax.errors import InputError
+from sags_brax.planning import check_value, plan_settings
 from sags_brax.rundir import RunDir
 
 if TYPE_CHECKING:
@@ -427,7 +428,7 @@ def draw_random_skills(ax, agent, count: int | None = None, steps: int | None = 
 
 def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
                    alpha: float | None = None, radius: float | None = None,
-                   rule: str = "direction", seed: int = 0, formats=FORMATS,
+                   rule: str | None = None, seed: int = 0, formats=FORMATS,
                    dpi: int = DPI) -> list[str]:
     """Fig. 6: closed-loop planning (Algorithm 2) from the start to each target (``[k, P]``
     points of the position plane, default ``default_targets``; circles of the arrival
@@ -435,12 +436,12 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
     protocol's, 400 steps, alpha 0.01 and radius 0.05 on Amoeba)."""
     spec = agent.env.spec
     _need_planning(spec, "planning", agent.method)
-    proto = spec.protocol
-    max_steps = int(_or(max_steps, proto.goal_steps))
-    alpha, radius = _or(alpha, proto.plan_alpha), _or(radius, proto.radius)
+    max_steps = check_value("steps", _or(max_steps, spec.protocol.goal_steps), "max_steps")
+    settings = plan_settings(spec.protocol, radius, alpha, rule)
+    alpha, radius = settings.alpha, settings.radius
     tg = default_targets(spec, seed) if targets is None else spec.check_points(targets,
                                                                                "target")
-    recs, reached = batched.plans(agent, tg[:, None], max_steps, alpha, radius, rule,
+    recs, reached = batched.plans(agent, tg[:, None], max_steps, settings,
                                   jax.random.PRNGKey(seed))
     pos = recs["pos"]
     fig = _figure(*SIZES["planning"])
@@ -463,18 +464,19 @@ def planning_paths(agent, path: str, targets=None, max_steps: int | None = None,
 
 def waypoint_path(agent, path: str, waypoints=None, max_steps: int = 1000,
                   alpha: float | None = None, radius: float | None = None,
-                  rule: str = "direction", seed: int = 0, formats=FORMATS,
+                  rule: str | None = None, seed: int = 0, formats=FORMATS,
                   dpi: int = DPI) -> list[str]:
     """Fig. 7: closed-loop planning along ``waypoints`` (``[k, P]``, default
     ``default_waypoints``; numbered circles); the path is coloured by time. ``alpha`` and
     ``radius`` default to the protocol's (0.01 and 0.05 on Amoeba)."""
     spec = agent.env.spec
     _need_planning(spec, "waypoints", agent.method)
-    alpha = _or(alpha, spec.protocol.plan_alpha)
-    radius = _or(radius, spec.protocol.radius)
+    check_value("steps", max_steps, "max_steps")
+    settings = plan_settings(spec.protocol, radius, alpha, rule)
+    alpha, radius = settings.alpha, settings.radius
     wp = default_waypoints(spec) if waypoints is None else spec.check_points(waypoints,
                                                                              "waypoint")
-    recs, reached = batched.plans(agent, wp[None], max_steps, alpha, radius, rule,
+    recs, reached = batched.plans(agent, wp[None], max_steps, settings,
                                   jax.random.PRNGKey(seed))
     pos, reached = recs["pos"][0], reached[0]
     xs, ys = _xy(pos)

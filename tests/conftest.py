@@ -109,7 +109,8 @@ def eval_records(monkeypatch):
             a.apply_defaults()
             a = a.arguments
             recs = out if kind == "rollouts" else out[0]
-            rec = {"kind": kind, "agent": a["agent"], "alpha": float(a["alpha"]),
+            alpha = a["alpha"] if kind == "rollouts" else a["settings"].alpha
+            rec = {"kind": kind, "agent": a["agent"], "alpha": float(alpha),
                    "random": bool(a["random"]), "pos": np.asarray(recs["pos"])}
             if kind == "rollouts":
                 rec.update(w=np.asarray(a["w"]), steps=int(a["steps"]))

@@ -20,9 +20,10 @@ def test_each_variant_and_method_is_what_was_trained(tmp_path):
         [sys.executable, os.path.join(ROOT, "benchmarks", "bench_learning.py"), "--env",
          "amoeba", "--minutes", "0.02", "--variant", "base:", "--variant",
          "small:hidden_size=32,num_envs=8", "--methods", "oracle_direction", "--skills", "2",
-         "--checkpoint-every", "1", "--out", out],
+         "--checkpoint-every", "1", "--cores", "0", "--out", out],
         capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stderr.count("on core 0") == 4  # both trainings, both curves: one at a time
     res = json.load(open(os.path.join(out, "learning.json")))["results"]
     assert [(r["variant"], r["method"]) for r in res] == [("base", "oracle_direction"),
                                                            ("small", "oracle_direction")]

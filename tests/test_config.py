@@ -30,8 +30,12 @@ def test_bad_values_are_named(changes, message):
 
 def test_presets_apply_over_env_defaults_and_bad_ones_are_named():
     gpu = Config.for_env("ant", preset="gpu", seed=3)
-    assert (gpu.num_envs, gpu.q_updates, gpu.batch_size, gpu.seed) == (256, 4096, 512, 3)
-    assert gpu.hidden_size == Config.for_env("ant").hidden_size == 256  # the env's default
+    assert (gpu.num_envs, gpu.q_updates, gpu.batch_size, gpu.seed) == (256, 8192, 512, 3)
+    assert gpu.hidden_size == Config.for_env("ant").hidden_size == 128  # the env's default
+    # the GPU keeps the CPU default's update-to-data ratio: one update per 6.25 env steps
+    cpu = Config.for_env("ant")
+    assert gpu.num_envs * gpu.episode_length / gpu.q_updates == \
+        cpu.num_envs * cpu.episode_length / cpu.q_updates == 6.25
     assert Config.for_env("ant", preset="gpu", num_envs=8).num_envs == 8  # changes win
     with pytest.raises(ConfigError, match="preset: ant has no preset 'tpu'; allowed: gpu"):
         Config.for_env("ant", preset="tpu")
@@ -96,7 +100,7 @@ def test_unset_q_updates_follow_the_measured_number():
     assert Config(skills=2).q_updates == Config.for_env("planar").q_updates == 200
     assert Config.for_env("amoeba", skills=2).q_updates == 200
     assert Config(q_updates=7).q_updates == 7 and Config(q_updates=0).q_updates == 0
-    assert Config.for_env("ant").q_updates == 512  # the suite's own default
+    assert Config.for_env("ant").q_updates == 2048  # the suite's own default
     # results/REPORT.md's runs keep 250 iterations of 200 updates at every skill count
     cfg = Config.for_env("amoeba", **{k: v for k, v in report_fields("amoeba").items()
                                       if k != "env"})

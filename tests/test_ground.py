@@ -20,7 +20,7 @@ from brax import envs as brax_envs
 
 import sags_brax
 from sags_brax.envs.ground import FLOOR_GEOMS, floor_geoms, solid_ground
-from sags_brax.envs.suite import DEFAULT_BACKEND
+from sags_brax.envs.suite import facts
 from sags_brax.errors import InputError
 
 UPSIDE_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # half a turn about x: (w, x, y, z)
@@ -60,7 +60,7 @@ def _same(a, b) -> bool:
 def _brax_env(name, backend=None):
     """Brax's own env, as the suite builds it (no termination, no reset noise) but
     without the fix the suite applies."""
-    return brax_envs.get_environment(name, backend=backend or DEFAULT_BACKEND[name],
+    return brax_envs.get_environment(name, backend=backend or facts(name).backend,
                                      terminate_when_unhealthy=False, reset_noise_scale=0.0)
 
 

@@ -10,7 +10,16 @@ import pytest
 
 from sags_brax.envs import ACTION_TABLE
 from sags_brax.envs.amoeba import Amoeba, amoeba_dynamics
-from sags_brax.planning import Policy, follow_waypoints, plan_skill
+from sags_brax.envs.spec import EvalProtocol
+from sags_brax.errors import InputError
+from sags_brax.planning import (
+    Policy,
+    check_request,
+    check_value,
+    follow_waypoints,
+    plan_settings,
+    plan_skill,
+)
 
 
 def lsig(x):
@@ -29,8 +38,34 @@ def test_plan_skill_rules_by_hand():
     np.testing.assert_array_equal(a, [0, 0, 0, 1])
     a, c = plan_skill(jnp.zeros(3), "direction")  # at the target: uniform, never NaN
     np.testing.assert_allclose(a, 1 / 3)
-    with pytest.raises(ValueError, match="unknown attention rule"):
-        plan_skill(dl, "bogus")
+    with pytest.raises(ValueError, match="unknown attention rule 'bogus'"):
+        plan_settings(EvalProtocol(), rule="bogus")  # checked where a plan is asked
+
+
+def test_plan_settings_resolve_the_protocol_once_and_check_every_value():
+    proto = EvalProtocol(radius=0.3, plan_alpha=0.2, rule="paper", on_arrival="stop",
+                         approach=0.5)
+    assert tuple(plan_settings(proto)) == (0.3, 0.2, "paper", "stop", 0.5)
+    assert tuple(plan_settings(proto, radius=1, alpha=0, rule="argmax", on_arrival="plan",
+                               approach=0)) == (1.0, 0.0, "argmax", "plan", 0.0)
+    for kw, message in [(dict(radius=0.0), "radius 0.0 is out of range; allowed: a finite "
+                         "number > 0"),
+                        (dict(alpha=float("nan")), "alpha nan is out of range"),
+                        (dict(alpha=True), "alpha True is out of range"),
+                        (dict(approach=-1), "approach -1 is out of range"),
+                        (dict(on_arrival="halt"), "unknown on_arrival 'halt'; allowed: plan, "
+                         "stop")]:
+        with pytest.raises(InputError, match=message):
+            plan_settings(proto, **kw)
+    with pytest.raises(InputError, match="steps 0 is out of range; allowed: an integer >= 1"):
+        check_request(steps=0, alpha=0.1)
+    check_request(steps=None, alpha=None)  # not given: nothing to check
+
+    class FlagError(InputError):
+        pass
+
+    with pytest.raises(FlagError, match="--max-steps 2.5 is out of range"):
+        check_value("steps", 2.5, "--max-steps", FlagError)
 
 
 def oracle_policy():

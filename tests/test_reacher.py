@@ -18,6 +18,7 @@ from sags_brax.config import Config, ConfigError
 from sags_brax.envs import bodies, reacher
 from sags_brax.errors import InputError
 from sags_brax.evaluation import evaluate
+from sags_brax.planning import plan_settings
 
 warnings.simplefilter("ignore")
 
@@ -206,7 +207,8 @@ def test_3d_feature_flows_through_training_planning_and_eval(tmp_path):
     ev = evaluate(agent, seed=0, protocol=proto)
     assert ev["features"] == "tips_arm.xyz" and ev["goal_rule"] == "planner"
     assert len(ev["position_min"]) == 3 and ev["goal_dist"] < 0.6
-    recs, reached = batched.plans(agent, np.array([[[0.8, -0.5, 0.0]]]), 8, 0.0, 0.05)
+    settings = plan_settings(agent.spec.protocol, radius=0.05, alpha=0.0)
+    recs, reached = batched.plans(agent, np.array([[[0.8, -0.5, 0.0]]]), 8, settings)
     assert recs["pos"].shape == (1, 9, 3) and recs["feat"].shape == (1, 9, 3)
     np.testing.assert_allclose(recs["pos"], recs["feat"], atol=1e-6)
 

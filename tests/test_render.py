@@ -162,7 +162,7 @@ def test_no_half_written_video_on_error(gl, tmp_path, monkeypatch):
     (dict(width=321), "width must be an even number"),
     (dict(camera="side"), "unknown camera 'side'; allowed: top, angled"),
     (dict(layout="grid"), "unknown layout 'grid'"),
-    (dict(radius=-0.1), "radius must be a finite number > 0"),
+    (dict(radius=-0.1), "radius -0.1 is out of range; allowed: a finite number > 0"),
     (dict(env="ant"), r"a rollout of ant must be qpos \[T, 15\], got shape \(3, 3\)"),
     (dict(env="nope"), "unknown env 'nope'"),
 ])
@@ -349,7 +349,7 @@ def test_suite_input_errors_are_one_line(ant_env):
     for kwargs, match in ((dict(goal=[1.0, 2.0, 3.0]),
                            r"goal must be points of 2 numbers \(x, y\) for ant"),
                           (dict(goal=[2.0, 0.0], radius=-1.0),
-                           "radius must be a finite number > 0"),
+                           "radius -1.0 is out of range; allowed: a finite number > 0"),
                           (dict(random=1, camera="top"),
                            "unknown camera 'top'; allowed: track, side"),
                           (dict(random=1, start=[1, 2, 3]), "start must be x,y")):
@@ -358,7 +358,8 @@ def test_suite_input_errors_are_one_line(ant_env):
         assert "\n" not in str(e.value)
     with pytest.raises(InputError, match=r"expected x,y \(2 numbers\) for ant"):
         parse_point("1,2,3", "goal", agent.spec)
-    _, goals, _, radius = render.check_request(agent, goal=[100.0, -50.0])
-    assert radius == 1.0 and goals[0].tolist() == [[100.0, -50.0]]
+    _, goals, _, settings = render.check_request(agent, goal=[100.0, -50.0])
+    assert settings.radius == 1.0 and goals[0].tolist() == [[100.0, -50.0]]
+    assert (settings.alpha, settings.rule) == (0.01, "direction")  # render's alpha
     with pytest.raises(InputError, match=r"expected x \(1 number\) for halfcheetah"):
         parse_point("1,2", "goal", render.resolve("halfcheetah")[0])

@@ -331,3 +331,24 @@ def test_tiny_reproduce_end_to_end(tmp_path, capsys):
     # a second call reuses the finished run
     assert main(argv + ["--reuse", "--no-figures"]) == 0
     assert "reusing the finished run" in capsys.readouterr().err
+
+
+def test_claims_state_the_runs_own_protocol_and_cells():
+    """The measured texts come from the env's protocol and the runs' evals, not Amoeba's
+    numbers: the reacher plans 50 steps at alpha 1; 300 of 0.75 is 400 cells; a straight
+    line's steps where the eval gives them."""
+    res = results()
+    for r in res["runs"]["8"]:
+        r["eval"].update(coverage=0.75, coverage_cells=300, goal_steps_straight=31.4)
+    res["claims"] = rp.claims(res)
+    assert claim(res, "Fig. 4", "visit")["measured"].startswith(
+        "coverage of the 400 cells 0.75")
+    plans = claim(res, "Fig. 6", "stops there")["measured"]
+    assert plans.startswith("50 random goals, 400 steps, alpha 0.01: reached")
+    assert plans.endswith("(a straight line needs about 31)")
+    res["config"]["env"] = "reacher"
+    for r in res["runs"]["8"]:
+        del r["eval"]["goal_steps_straight"]
+    res["claims"] = rp.claims(res)
+    plans = claim(res, "Fig. 6", "stops there")["measured"]
+    assert plans.startswith("50 random goals, 50 steps, alpha 1:") and "straight" not in plans

@@ -38,10 +38,11 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
         assert dict(info(name).train_defaults) == {}
         assert Config.for_env(name) == Config(env=name)
     ant = info("ant").train_defaults
-    assert ant["hidden_size"] == 256
+    assert (ant["hidden_size"], ant["q_updates"], ant["end_on_flip"]) == (128, 2048, True)
+    assert "end_on_flip" not in info("humanoid").train_defaults  # per env: where measured
     cfg = Config.for_env("ant", num_envs=8)  # a change wins over the env's default
-    assert (cfg.num_envs, cfg.hidden_size, cfg.q_updates, cfg.obs_norm) == (8, 256, 512, True)
-    assert Config().hidden_size == 128  # Config's own default is untouched
+    assert (cfg.num_envs, cfg.skills, cfg.q_updates, cfg.obs_norm) == (8, 2, 2048, True)
+    assert (Config().skills, Config().q_updates) == (8, 100)  # Config's own are untouched
 
 
 def test_target_features_set_goal_and_zero_velocity():
@@ -186,7 +187,8 @@ def test_3d_unbounded_env_trains_plans_and_evaluates():
     assert recs["pos"].shape == (26, 3) and recs["feat"].shape == (26, 3)
     assert isinstance(arrived, bool)
     for bad in (-0.5, float("nan"), True):
-        with pytest.raises(InputError, match=r"approach must be a finite number >= 0 \(0: off\)"):
+        with pytest.raises(InputError, match=r"approach .* is out of range; allowed: a "
+                           r"finite number >= 0 \(0: off\)"):
             agent.reach([0.3, -0.2, 0.4], max_steps=25, approach=bad)
     ev = evaluate(agent, seed=1)
     assert ev["env"] == "point3d" and len(ev["position_min"]) == 3

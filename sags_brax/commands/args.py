@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 
+from sags_brax import envs
 from sags_brax.errors import InputError
-from sags_brax.planning import ATTENTION_RULES, ON_ARRIVAL
+from sags_brax.planning import ATTENTION_RULES, ON_ARRIVAL, check_value
 
 
 class UsageError(InputError):
@@ -21,14 +21,13 @@ def check_count(flag: str, value: int, lo: int = 1) -> int:
     return value
 
 
-def check_number(flag: str, value: float, *, positive: bool = False) -> float:
-    """A finite number flag, ``>= 0`` (or ``> 0`` with ``positive``), else a
-    ``UsageError`` naming it."""
-    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        allowed = "a finite number > 0" if positive else "a finite number >= 0"
-        raise UsageError(f"{flag} {value!r} is out of range; allowed: {allowed}")
-    return value
+def check_flags(**flags) -> None:
+    """Flags of a rollout or plan request, each ``kind=(flag, value)`` (kinds as
+    ``planning.ALLOWED``: ``steps``, ``alpha``, ``radius``, ``approach``, ``rule``), by the
+    Python API's own checks (``planning.check_value``); a value of None was not given."""
+    for kind, (flag, value) in flags.items():
+        if value is not None:
+            check_value(kind, value, flag, UsageError)
 
 
 def parse_point(text: str, what: str = "goal", spec=None) -> list[float]:
@@ -73,13 +72,6 @@ def parse_vector(text: str, what: str):
             from None
 
 
-def check_rule(rule: str) -> str:
-    if rule not in ATTENTION_RULES:
-        raise UsageError(f"unknown attention rule {rule!r}; allowed: "
-                         f"{', '.join(ATTENTION_RULES)}")
-    return rule
-
-
 def jax_started() -> bool:
     """Whether JAX has started its backends (then ``XLA_FLAGS`` no longer counts). JAX has
     no public way to ask, so this reads the private ``jax._src.xla_bridge``, here alone;
@@ -111,15 +103,30 @@ def print_eval(ev) -> None:
         print(json.dumps({k: v for k, v in ev.items() if k != "protocol"}))
 
 
+def add_plan_flags(parser, alpha: float | None = None) -> None:
+    """``--radius``, ``--alpha`` and ``--rule``, as ``plan`` and ``render`` take them, each
+    defaulting to the env's eval protocol (``--alpha`` to ``alpha`` where given)."""
+    parser.add_argument("--radius", type=float, default=None, help="arrival radius of "
+                        "goals and waypoints (default the env's protocol: "
+                        f"{envs.protocol_values('radius')})")
+    default = (f"default {alpha:g}" if alpha is not None else
+               f"default the env's protocol: {envs.protocol_values('plan_alpha')}")
+    parser.add_argument("--alpha", type=float, default=alpha, help="acting temperature "
+                        f"(0: greedy; {default})")
+    parser.add_argument("--rule", default=None, help="attention rule for planning: "
+                        f"{', '.join(ATTENTION_RULES)} (default the env's protocol: "
+                        f"{envs.protocol_values('rule')})")
+
+
 def add_arrival_flags(parser) -> None:
     """``--on-arrival`` and ``--approach``, what the planner does near the last goal
     (``eval`` and ``plan``; both default to the env's eval protocol)."""
     parser.add_argument("--on-arrival", choices=ON_ARRIVAL, default=None,
                         help="after the last goal: plan on to it (plan) or, as Algorithm "
                         "2's while-not-arrived, give the env's rest action while within the "
-                        "radius (stop); default the env's protocol (stop for the reacher, "
-                        "else plan)")
+                        "radius (stop); default the env's protocol: "
+                        f"{envs.protocol_values('on_arrival')}")
     parser.add_argument("--approach", type=float, default=None, metavar="G",
                         help="rest on the way in whenever the last step moved more than G "
-                        "times the distance left (0: off; default the env's protocol: 0.25 "
-                        "for the reacher, else 0)")
+                        "times the distance left (0: off; default the env's protocol: "
+                        f"{envs.protocol_values('approach')})")

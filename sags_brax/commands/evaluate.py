@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 
 from sags_brax.agent import load
-from sags_brax.commands.args import add_arrival_flags, check_number, print_eval
+from sags_brax.commands.args import add_arrival_flags, check_flags, print_eval
 from sags_brax.evaluation import evaluate
 from sags_brax.fileio import write_json
 
@@ -20,8 +20,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    if args.approach is not None:
-        check_number("--approach", args.approach)
+    check_flags(approach=("--approach", args.approach))
     agent = load(args.run)
     changes = {k: v for k, v in (("on_arrival", args.on_arrival),
                                  ("approach", args.approach)) if v is not None}

@@ -11,14 +11,14 @@ import numpy as np
 from sags_brax.agent import load
 from sags_brax.commands.args import (
     add_arrival_flags,
-    check_count,
-    check_number,
-    check_rule,
+    add_plan_flags,
+    check_flags,
     parse_point,
     parse_vector,
     parse_waypoints,
 )
 from sags_brax.fileio import atomic_write
+from sags_brax.planning import plan_settings
 
 
 def add_parser(sub) -> None:
@@ -31,13 +31,7 @@ def add_parser(sub) -> None:
     pl.add_argument("--start", help="x,y[,heading] for the arena bodies, the position for "
                     "the suite (default the origin)")
     pl.add_argument("--max-steps", type=int, default=400)
-    pl.add_argument("--radius", type=float, default=None, help="arrival radius (default "
-                    "the env's: 0.05 for Amoeba, 0.02 for the reacher, 1 for the suite)")
-    pl.add_argument("--alpha", type=float, default=None, help="acting temperature (0: "
-                    "greedy; default the env's protocol: 0.01 for amoeba and planar, 0 for "
-                    "the suite, 1 for the reacher)")
-    pl.add_argument("--rule", default="direction", help="attention rule: direction, paper, "
-                    "argmax")
+    add_plan_flags(pl)
     add_arrival_flags(pl)
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", help="write the trajectory to this JSON file")
@@ -45,20 +39,15 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     # every check of the flags before anything is loaded or compiled
-    check_count("--max-steps", args.max_steps)
-    if args.alpha is not None:
-        check_number("--alpha", args.alpha)
-    if args.radius is not None:
-        check_number("--radius", args.radius, positive=True)
-    if args.approach is not None:
-        check_number("--approach", args.approach)
-    check_rule(args.rule)
+    check_flags(steps=("--max-steps", args.max_steps), alpha=("--alpha", args.alpha),
+                radius=("--radius", args.radius), approach=("--approach", args.approach),
+                rule=("--rule", args.rule))
     _plan_points(args)  # the syntax now; the number of entries once the env is known
     start = parse_vector(args.start, "start") if args.start else None
     agent = load(args.run)
     wps = _plan_points(args, agent.spec)
     agent.spec.check_points(wps, "goal" if args.goal else "waypoint")
-    radius = agent.spec.protocol.radius if args.radius is None else args.radius
+    radius = plan_settings(agent.spec.protocol, args.radius).radius
     recs, arrived = agent.follow(wps, max_steps=args.max_steps, radius=radius,
                                  key=jax.random.PRNGKey(args.seed), alpha=args.alpha,
                                  rule=args.rule, start=start, on_arrival=args.on_arrival,

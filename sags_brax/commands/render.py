@@ -11,8 +11,8 @@ from sags_brax import render
 from sags_brax.agent import load
 from sags_brax.commands.args import (
     UsageError,
-    check_count,
-    check_number,
+    add_plan_flags,
+    check_flags,
     parse_point,
     parse_vector,
     parse_waypoints,
@@ -72,13 +72,7 @@ def add_parser(sub) -> None:
     r.add_argument("--camera", help="camera: top or angled (amoeba, planar), track or side "
                    "(suite envs); default the first")
     r.add_argument("--seed", type=int, default=0, help="random seed of skills and acting")
-    r.add_argument("--alpha", type=float, default=0.01, help="acting temperature (0: "
-                   "greedy; default 0.01)")
-    r.add_argument("--radius", type=float, default=None, help="arrival radius of goals and "
-                   "waypoints (default the env's: 0.05 amoeba, planar; 0.02 reacher; 1.0 "
-                   "ant)")
-    r.add_argument("--rule", default="direction", help="attention rule for planning: "
-                   "direction, paper, argmax")
+    add_plan_flags(r, alpha=0.01)
     r.add_argument("--no-trail", action="store_true", help="do not draw the path")
     r.add_argument("--full", action="store_true", help="film planned rollouts for all "
                    "--steps, not only until half a second after arrival")
@@ -93,10 +87,8 @@ def _skills(texts: list[str]) -> list[list[float]]:
 
 
 def run(args) -> int:
-    check_count("--steps", args.steps)
-    check_number("--alpha", args.alpha)
-    if args.radius is not None:
-        check_number("--radius", args.radius, positive=True)
+    check_flags(steps=("--steps", args.steps), alpha=("--alpha", args.alpha),
+                radius=("--radius", args.radius), rule=("--rule", args.rule))
     skills = _skills(args.skill)
     for g in args.goal:  # the syntax now; the number of entries once the env is known
         parse_point(g)

@@ -44,6 +44,7 @@ from sags_brax.config import DEFAULT_Q_UPDATES, Config, parse_override
 from sags_brax.errors import InputError
 from sags_brax.evaluation import evaluate, goal_metrics
 from sags_brax.fileio import atomic_write
+from sags_brax.planning import plan_settings
 from sags_brax.provenance import command_line, provenance
 from sags_brax.report import report as write_page
 from sags_brax.rundir import RunDir
@@ -147,13 +148,14 @@ def planning_sweep(agent, alphas=SWEEP_ALPHAS, goals: int = 100, steps: int = 40
     spec = agent.env.spec
     if not spec.can_plan:
         return None
-    radius = spec.protocol.radius if radius is None else radius
+    radius = plan_settings(spec.protocol, radius).radius
     key = jax.random.PRNGKey(10_000 + seed)
     k_goal, k_run = jax.random.split(key)
     g = np.asarray(spec.sample_goals(k_goal, (goals,)))
     out = {}
     for a in alphas:
-        recs, reached = batched.plans(agent, g[:, None], steps, a, radius, key=k_run)
+        recs, reached = batched.plans(agent, g[:, None], steps,
+                                      plan_settings(spec.protocol, radius, a), key=k_run)
         res = goal_metrics(recs["pos"], g, reached[:, 0], radius, steps)
         out[f"{a:g}"] = {k: res[k] for k in ("goal_hit", "goal_end")}
     return out

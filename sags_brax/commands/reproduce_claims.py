@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sags_brax import envs
 from sags_brax.stats import mean_std
 
 ONE = "{:.1f}"
@@ -184,9 +185,26 @@ class Claim:
     no_untrained: str | None = None
 
 
+def _cells(records) -> str:
+    """The arena's cells, from the coverage's fraction and count (``coverage_cells``)."""
+    ev = next((r["eval"] for r in records if r["eval"].get("coverage")), None)
+    if ev is None or "coverage_cells" not in ev:
+        return "cells"
+    return f"{ev['coverage_cells'] / ev['coverage']:.0f} cells"
+
+
+def _straight(records) -> str:
+    """How many steps a straight line needs to the eval's goals, where the env knows
+    (``goal_steps_straight``)."""
+    got = [r["eval"].get("goal_steps_straight") for r in records]
+    got = [g for g in got if g is not None]
+    return f" (a straight line needs about {np.mean(got):.0f})" if got else ""
+
+
 def _claims_of(res: dict) -> list[Claim]:
     out = []
     ns = sorted(int(k) for k in res["runs"])
+    p = envs.info(res["config"]["env"]).protocol  # the eval's protocol
     for n in ns:
         out.append(Claim(
             f"training, n = {n}", n, "trained until the average log q converged",
@@ -234,7 +252,7 @@ def _claims_of(res: dict) -> list[Claim]:
     out.append(Claim(
         "Fig. 4", 8, "n = 8: 64 random skills visit almost every part of the state space",
         f"supported if >= {COVERAGE[0]:g}, partly if >= {COVERAGE[1]:g}", covers,
-        lambda rs: f"coverage of the 20 x 20 cells {_show(rs, COVER)}",
+        lambda rs: f"coverage of the {_cells(rs)} {_show(rs, COVER)}",
         lambda rs: f"coverage {_show(rs, COVER)}"))
     out.append(Claim(
         "Fig. 8", 8, "n = 8: some of the skills converged to being nearly identical",
@@ -258,10 +276,10 @@ def _claims_of(res: dict) -> list[Claim]:
         "Fig. 6", 8, "n = 8: in-the-loop planning moves to the target and stops there",
         f"supported if hit >= {PLAN_HIT_END[0][0]:g} and end >= {PLAN_HIT_END[0][1]:g}, "
         f"partly if >= {PLAN_HIT_END[1][0]:g} and >= {PLAN_HIT_END[1][1]:g}", plans,
-        lambda rs: (f"50 random goals, 400 steps, alpha 0.01: reached {_show(rs, HIT)}, "
-                    f"there at the end {_show(rs, END)}; steps to arrive "
-                    f"{_show(rs, lambda r: r['eval']['goal_steps'], '{:.0f}')} "
-                    "(a straight line needs about 31)"),
+        lambda rs: (f"{p.goals} random goals, {p.goal_steps} steps, alpha {p.plan_alpha:g}: "
+                    f"reached {_show(rs, HIT)}, there at the end {_show(rs, END)}; steps to "
+                    f"arrive {_show(rs, lambda r: r['eval']['goal_steps'], '{:.0f}')}"
+                    + _straight(rs)),
         lambda rs: f"reached {_show(rs, HIT)}, there at the end {_show(rs, END)}"))
     out.append(Claim(
         "Fig. 6", 8, "alpha = 0.01 plans best; the training alpha = 0.25 does poorly; "
@@ -277,7 +295,8 @@ def _claims_of(res: dict) -> list[Claim]:
         "Fig. 7", 8, "n = 8: the agent follows a path of waypoints: skills are not bound "
         "to the start state", f"supported if >= {WAYPOINTS[0]:g}, partly if >= "
         f"{WAYPOINTS[1]:g}", waypoints,
-        lambda rs: f"tours of 4 random waypoints completed in 800 steps: {_show(rs, TOURS)}",
+        lambda rs: (f"tours of {p.tour_waypoints} random waypoints completed in "
+                    f"{p.tour_steps} steps: {_show(rs, TOURS)}"),
         lambda rs: f"tours completed {_show(rs, TOURS)}"))
     return out
 

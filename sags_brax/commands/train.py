@@ -41,7 +41,7 @@ def add_parser(sub) -> None:
     t.add_argument("--env", help="environment (default amoeba)")
     t.add_argument("--method", help="skill-discovery method: sags (default), diayn or metra; "
                    "or a probe of the learner: oracle_direction, oracle_forward")
-    t.add_argument("--skills", type=int, help="number of skills (default 8)")
+    t.add_argument("--skills", type=int, help="number of skills (default 8; 2 for Brax's suite)")
     t.add_argument("--seed", type=int, help="random seed (default 0)")
     t.add_argument("--iterations", type=int, help="training iterations")
     t.add_argument("--out", help="run directory to write (default runs/<env>-n<skills>-s<seed>)")

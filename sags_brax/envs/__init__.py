@@ -63,6 +63,21 @@ def make(name: str, **kwargs):
     return entry.make(**kwargs)
 
 
+def protocol_values(key: str) -> str:
+    """Help text: ``EvalProtocol.<key>`` of every registered env, grouped by value, the
+    most common last as "the others" (e.g. ``0.05 for amoeba, planar, pusher; 0.02 for
+    reacher; 1 for the others``)."""
+    groups: dict = {}
+    for name in ENV_NAMES:
+        groups.setdefault(getattr(REGISTRY[name].protocol, key), []).append(name)
+    common = max(groups, key=lambda v: len(groups[v]))
+    text = lambda v: f"{v:g}" if isinstance(v, float) else str(v)
+    if len(groups) == 1:
+        return f"{text(common)} for every env"
+    return "; ".join([f"{text(v)} for {', '.join(ns)}" for v, ns in groups.items()
+                      if v != common] + [f"{text(common)} for the others"])
+
+
 def has_action_table(env) -> bool:
     """Whether ``env`` can be acted on through a discrete action table."""
     entry = REGISTRY.get(getattr(getattr(env, "spec", None), "name", None))
@@ -80,4 +95,5 @@ def action_table(env) -> jnp.ndarray:
 
 
 __all__ = ["ACTION_TABLE", "ENV_NAMES", "EnvInfo", "EvalProtocol", "REGISTRY", "StoppingRule",
-           "TaskSpec", "action_table", "has_action_table", "info", "make"]
+           "TaskSpec", "action_table", "has_action_table", "info", "make",
+           "protocol_values"]

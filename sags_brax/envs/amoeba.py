@@ -16,6 +16,7 @@ from brax.envs.base import Env, State
 from sags_brax.envs.arena import (
     ACTION_TABLE,
     ARENA,
+    ARENA_PROTOCOL,
     arena_spec,
     load_mj_model,
     pose_to_obs,
@@ -126,4 +127,5 @@ STOPPING = StoppingRule(
     first_check=30)
 
 INFO = EnvInfo(name="amoeba", make=Amoeba, features=Amoeba.FEATURES, backends=("kinematic",),
-               schedule=schedule, stopping=STOPPING, action_table=ACTION_TABLE)
+               schedule=schedule, stopping=STOPPING, action_table=ACTION_TABLE,
+               protocol=ARENA_PROTOCOL)

@@ -21,6 +21,7 @@ BOUNDS = ((-ARENA, -ARENA), (ARENA, ARENA))
 # radius 0.05, 400 steps; coverage of the 20 x 20 cells of the arena by 64 random skills'
 # 200-step rollouts.
 ARENA_PROTOCOL = EvalProtocol()
+TOP_SPEED = 0.02  # both bodies' top speed per step (Amoeba's move; planar's full thrust)
 
 
 def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
@@ -44,7 +45,7 @@ def arena_spec(name: str, feature: str, obs_features, pose_fn, velocity_fn=None,
     return TaskSpec(name=name, feature=feature, feature_names=names, features=feats,
                     position_names=("x", "y"), position=pos, goal_dims=(0, 1),
                     zero_dims=zero, bounds=BOUNDS, protocol=ARENA_PROTOCOL, render=render,
-                    rest_features=rest)
+                    rest_features=rest, top_speed=TOP_SPEED)
 
 
 # (move, turn) for each of the 9 discrete actions: the fixed 3 x 3 table {-1, 0, 1}^2.

@@ -28,7 +28,14 @@ import jax.numpy as jnp
 from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
-from sags_brax.envs.arena import ACTION_TABLE, ARENA, arena_spec, load_mj_model, start_pose
+from sags_brax.envs.arena import (
+    ACTION_TABLE,
+    ARENA,
+    ARENA_PROTOCOL,
+    arena_spec,
+    load_mj_model,
+    start_pose,
+)
 from sags_brax.envs.spec import EnvInfo, RenderSpec
 
 N_FRAMES = 5  # physics substeps per control step
@@ -109,4 +116,4 @@ class PlanarBody(PipelineEnv):
 
 
 INFO = EnvInfo(name="planar", make=PlanarBody, features=PlanarBody.FEATURES,
-               backends=("mjx",), action_table=ACTION_TABLE)
+               backends=("mjx",), action_table=ACTION_TABLE, protocol=ARENA_PROTOCOL)

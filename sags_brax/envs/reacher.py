@@ -143,4 +143,5 @@ def _filmed_qpos(state) -> jax.Array:
 INFO = EnvInfo(name="reacher", make=lambda **kw: ReacherEnv(**kw),
                features=("fingertip", "obs"), backends=suite.BACKENDS,
                train_defaults=TRAIN_DEFAULTS, action_table=ACTION_TABLE,
-               suite=True, check_point=lambda f: bodies.parse("reacher", f))
+               suite=True, check_point=lambda f: bodies.parse("reacher", f),
+               protocol=PROTOCOL)

@@ -139,6 +139,7 @@ class TaskSpec:
     rest: Callable[[Any], jax.Array] | None = None
     up_cosine: Callable[[np.ndarray], np.ndarray] | None = None
     rest_features: tuple[float, ...] | None = None
+    top_speed: float | None = None  # the most the position moves in a step, where capped
 
     def field_base(self) -> jax.Array:
         """The features a latent field is drawn on, the position entries (``goal_dims``)
@@ -417,7 +418,7 @@ class EnvInfo:
     - ``make(**options) -> Env``: builds it (``features=``, ``random_start=`` and, for the
       suite, ``backend=``, ``terminate=``);
     - ``features``: the encoder features it offers, the first its default;
-    - ``backends``: the physics backends it runs on;
+    - ``backends``: the physics backends it runs on, the first its default;
     - ``train_defaults``: the config fields ``Config.for_env`` sets for it;
     - ``schedule(skills, method) -> dict``: what unset ``iterations``, ``q_updates`` and
       ``stop_every`` resolve to where they were measured for this env (else ``Config``'s
@@ -429,7 +430,8 @@ class EnvInfo:
     - ``presets``: named sets of config fields for other hardware, by name (``gpu``: sized
       for one GPU), applied over ``train_defaults`` by ``Config.for_env(env, preset=)``;
     - ``check_point(feature)``: raises a one-line ``InputError`` unless ``feature`` is a
-      point feature of the env's model (``sags_brax.envs.bodies``; ``None``: it has none).
+      point feature of the env's model (``sags_brax.envs.bodies``; ``None``: it has none);
+    - ``protocol``: its ``EvalProtocol`` (the built env's ``spec.protocol``).
     """
 
     name: str
@@ -445,6 +447,7 @@ class EnvInfo:
     check_point: Callable[[str], None] | None = None
     presets: Mapping[str, Mapping[str, Any]] = dataclasses.field(
         default_factory=lambda: MappingProxyType({}))
+    protocol: EvalProtocol = EvalProtocol()
 
     def check_feature(self, feature: str) -> None:
         """A one-line ``InputError`` unless ``feature`` is one the env offers: a name of

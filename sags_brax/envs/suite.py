@@ -7,8 +7,10 @@ encoder sees the torso's x, y from the physics state by default
 (``pipeline_state.q[:2]``: the x-y prior of DADS; Brax's observations exclude the current
 position), x alone for halfcheetah. Early termination is off by default (skills need
 whole episodes, as in METRA and DADS); with ``terminate=True`` a terminated episode stays
-in its last state (reward 0 after, SAGS's reward for no latent step). Brax's task reward
-is ignored: SAGS brings its own.
+in its last state (reward 0 after, SAGS's reward for no latent step), and with
+``end_on_flip=True`` so does one whose body has fallen over (its up axis past 60 degrees
+from vertical: ``up_cosine``, the eval's ``upright`` measure). Brax's task reward is
+ignored: SAGS brings its own.
 
 A physics blow-up (NaN or huge values) is flagged in ``state.info["bad"]`` and the state
 frozen, so that the trainer can drop the episode and count it (``sags_brax.train``).
@@ -19,27 +21,20 @@ from __future__ import annotations
 import inspect
 import warnings
 from types import MappingProxyType
+from typing import Any, Mapping, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from brax import envs as brax_envs
 from brax.envs.base import Env, State
 
 from sags_brax.envs import bodies
 from sags_brax.envs.ground import FLOOR_GEOMS, solid_ground
-from sags_brax.envs.spec import EnvInfo, EvalProtocol, RenderSpec, TaskSpec
+from sags_brax.envs.spec import UPRIGHT_COSINE, EnvInfo, EvalProtocol, RenderSpec, TaskSpec
 from sags_brax.errors import InputError
 
-# Backends Brax offers; the default per env is the fastest measured on a 2-core CPU
-# (benchmarks/bench_suite_env.py, benchmarks/README.md, 64 envs): ant mjx (12.8k steps/s,
-# spring 12.0k: within noise), halfcheetah spring (6.4k against mjx's 3.1k), humanoid mjx
-# (7.5k, spring 5.7k).
-BACKENDS = ("mjx", "spring", "positional", "generalized")
-DEFAULT_BACKEND = {"ant": "mjx", "halfcheetah": "spring", "humanoid": "mjx"}
-# Envs whose motion is along x only (the position plane is 1-D).
-ONE_D = ("halfcheetah", "hopper", "walker2d", "swimmer")
+BACKENDS = ("mjx", "spring", "positional", "generalized")  # Brax's backends
 # A value this large in the physics state counts as a blow-up.
 BLOW_UP = 1e6
 
@@ -49,44 +44,74 @@ SUITE_PROTOCOL = EvalProtocol(goals=50, goal_distance=(2.0, 5.0), goal_steps=200
                               plan_alpha=0.0, coverage_skills=48, coverage_steps=200,
                               coverage_alpha=0.0, cell=1.0, tours=0, tour_waypoints=2,
                               tour_steps=400)
-PROTOCOLS = {
-    "ant": SUITE_PROTOCOL,
-    "humanoid": SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0)),
-    "halfcheetah": SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0), radius=1.0),
+
+
+class Facts(NamedTuple):
+    """What a suite env differs in (``FACTS``; an env not there has these defaults)."""
+    backend: str = "mjx"   # its default backend
+    one_d: bool = False    # motion along x only: the position plane is 1-D
+    protocol: EvalProtocol = SUITE_PROTOCOL
+    train: Mapping[str, Any] = MappingProxyType({})  # its own over TRAIN_DEFAULTS
+
+
+# Where measured better (docs/suite.md, "Learning per CPU second"): training episodes end
+# at a fall, so that a flipped body is not pushed along for the rest of the episode.
+ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
+
+
+# The default backend is the fastest measured on a 2-core CPU (benchmarks/bench_suite_env.py,
+# benchmarks/README.md, 64 envs): ant mjx (12.8k steps/s, spring 12.0k: within noise),
+# halfcheetah spring (6.4k against mjx's 3.1k), humanoid mjx (7.5k, spring 5.7k).
+FACTS = {
+    "ant": Facts(train=ENDS_ON_FLIP),
+    "humanoid": Facts(protocol=SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0))),
+    "halfcheetah": Facts(backend="spring", one_d=True, train=ENDS_ON_FLIP,
+                         protocol=SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0))),
+    "hopper": Facts(one_d=True),
+    "walker2d": Facts(one_d=True),
+    "swimmer": Facts(one_d=True),
     # an arm on a table (its point features: tips_arm, object): goals within its reach
-    "pusher": SUITE_PROTOCOL.replace(goal_distance=(0.05, 0.3), radius=0.05, cell=0.05,
-                                     goal_steps=100, coverage_steps=100),
+    "pusher": Facts(protocol=SUITE_PROTOCOL.replace(goal_distance=(0.05, 0.3), radius=0.05,
+                                                    cell=0.05, goal_steps=100,
+                                                    coverage_steps=100)),
 }
 
-# Config fields that differ for the suite (``Config.for_env``): SAC-sized networks (2 x
-# 256, batch 256, lr 3e-4 as Brax's SAC), a 10^6-transition buffer, Polyak targets,
-# normalised observations, the temperature tuned to a target entropy of 0 nats (about 0.24
-# of action noise per dimension: exploration kept, where -action_size let it collapse
-# while the rewards were still near 0), 64 episodes of 200 steps and 512 gradient steps
-# per iteration (one per 25 env steps; the updates bound the time on a CPU), the SAGS
-# encoder at its default 3e-6, 1/100 of the policy's rate (docs/amoeba.md's defaults:
-# Amoeba's is 1/333; the other methods' at theirs), discount 0.95, 200 iterations (2.6M
-# env steps: about 30 minutes on 2 cores). The latent and reward scales stay Config's (10
-# and 100, tuned on Amoeba): 2.5 and 400, a reward with the same linear term and 1/16 of
-# its quadratic one, did no better on Ant (docs/suite.md, "Why Ant stands still").
+
+def facts(name: str) -> Facts:
+    return FACTS.get(name, Facts())
+
+
+# Config fields that differ for the suite (``Config.for_env``): 2 skills, networks of 2 x
+# 128 (lr 3e-4, batch 256), a 10^6-transition buffer, Polyak targets, normalised
+# observations, the temperature tuned to a target entropy of 0 nats (about 0.24 of action
+# noise per dimension: exploration kept, where -action_size let it collapse while the
+# rewards were still near 0), 64 episodes of 200 steps and 2,048 gradient steps per
+# iteration (one per 6.25 env steps: on 2 cores an iteration is bound by its updates, and
+# half the width buys four times as many), discount 0.99, the SAGS encoder at its default
+# 3e-6 (the other methods' at theirs), 200 iterations (2.6M env steps: about 30 minutes on
+# one core of 2). Chosen by benchmarks/bench_learning.py on Ant and HalfCheetah
+# (docs/suite.md, "Learning per CPU second"): the defaults before them, 2 x 256 networks,
+# 512 updates and discount 0.95 at 8 skills, covered 42 Ant cells in 10 minutes against
+# this learner's 80. The latent and reward scales stay Config's (10 and 100, tuned on
+# Amoeba): 2.5 and 400 did no better on Ant (docs/suite.md, "Why Ant stands still").
 TRAIN_DEFAULTS = MappingProxyType(dict(
-    num_envs=64, episode_length=200, hidden_layers=2, hidden_size=256, lr=3e-4,
-    discount=0.95, batch_size=256, q_updates=512, buffer_size=1_000_000, alpha=0.1,
+    skills=2, num_envs=64, episode_length=200, hidden_layers=2, hidden_size=128, lr=3e-4,
+    discount=0.99, batch_size=256, q_updates=2048, buffer_size=1_000_000, alpha=0.1,
     alpha_mode="tuned", target_entropy=0.0, obs_norm=True, iterations=200,
     encoder_batch_size=256, random_start=True, checkpoint_every=20, keep_checkpoints=20,
     weight_decay=0.0))
 
 
 # One GPU (``Config.for_env(env, preset="gpu")``, ``sags-brax train --preset gpu``):
-# 4x the episodes per iteration (256 x 200 = 51,200 env steps), 8x the gradient steps
-# (4,096 per iteration: one per 12.5 env steps, twice the CPU default's ratio), batches
-# of 512 (1,024 for the encoder), a 2 x 10^6 buffer; a checkpoint every 5 iterations
+# 4x the episodes per iteration (256 x 200 = 51,200 env steps), 4x the gradient steps
+# (8,192 per iteration: one per 6.25 env steps, the CPU default's ratio), batches of 512
+# (1,024 for the encoder), a 2 x 10^6 buffer; a checkpoint every 5 iterations
 # (400 kept) for the coverage curve; 2,000 iterations as the ceiling of a run that a
 # wall-time budget (``--max-minutes``) ends. Sized from the GPU's strengths (wide batches
 # and parallel envs are nearly free, sequential updates are not), not yet run on one:
 # scripts/gpu_run.py.
 GPU_PRESET = MappingProxyType(dict(
-    num_envs=256, episode_length=200, batch_size=512, q_updates=4096,
+    num_envs=256, episode_length=200, batch_size=512, q_updates=8192,
     encoder_batch_size=1024, buffer_size=2_000_000, iterations=2000, checkpoint_every=5,
     keep_checkpoints=400))
 
@@ -111,15 +136,18 @@ def brax_names(own=("amoeba", "planar")) -> tuple[str, ...]:
 
 def features_of(name: str) -> tuple[str, ...]:
     """The encoder features suite env ``name`` offers, the first its default."""
-    return ("x", "x_vel", "obs", "xy") if name in ONE_D else ("xy", "xy_vel", "obs")
+    return ("x", "x_vel", "obs", "xy") if facts(name).one_d else ("xy", "xy_vel", "obs")
 
 
 def info(name: str) -> EnvInfo:
-    """The registry's entry for Brax env ``name``."""
+    """The registry's entry for Brax env ``name`` (its ``facts``; backends: its default
+    first)."""
+    f = facts(name)
     return EnvInfo(name=name, make=lambda **kw: SuiteEnv(name, **kw), features=features_of(name),
-                   backends=BACKENDS, train_defaults=TRAIN_DEFAULTS, suite=True,
+                   backends=(f.backend, *(b for b in BACKENDS if b != f.backend)),
+                   train_defaults=MappingProxyType({**TRAIN_DEFAULTS, **f.train}), suite=True,
                    check_point=lambda f: bodies.parse(name, f),
-                   presets=MappingProxyType({"gpu": GPU_PRESET}))
+                   presets=MappingProxyType({"gpu": GPU_PRESET}), protocol=f.protocol)
 
 
 class SuiteEnv(Env):
@@ -134,14 +162,17 @@ class SuiteEnv(Env):
       backend: a Brax backend (``BACKENDS``); default the fastest measured here.
       random_start: Brax's reset noise on the initial pose (True, default) or none.
       terminate: keep Brax's early termination (off by default).
+      end_on_flip: end an episode once the body has fallen over (off by default; only
+        for a body that can fall: ``up_cosine``).
       **kwargs: passed to the Brax env's constructor.
     """
 
     def __init__(self, name: str, features: str | None = None, backend: str | None = None,
-                 random_start: bool = True, terminate: bool = False, **kwargs):
+                 random_start: bool = True, terminate: bool = False,
+                 end_on_flip: bool = False, **kwargs):
         if name not in brax_classes():
             raise InputError(f"unknown env {name!r}; allowed: {', '.join(brax_names())}")
-        backend = backend or DEFAULT_BACKEND.get(name, "mjx")
+        backend = backend or facts(name).backend
         if backend not in BACKENDS:
             raise InputError(f"unknown backend {backend!r} for {name}; allowed: "
                              f"{', '.join(BACKENDS)}")
@@ -169,16 +200,20 @@ class SuiteEnv(Env):
         self._obs_size: int | None = None
         self.random_start, self.terminate = bool(random_start), bool(terminate)
         self.feature = features or features_of(name)[0]
-        if self.feature == "xy" and name in ONE_D:
+        if self.feature == "xy" and facts(name).one_d:
             self.feature = "x"  # the generic default name maps to the 1-D plane
+        self.end_on_flip = bool(end_on_flip)
         self.spec = self._spec(self.feature)
+        if self.end_on_flip and self.spec.up_cosine is None:
+            raise InputError(f"end_on_flip: {name} has no body that can fall over (no free "
+                             "root joint or pitch hinge); allowed only for one that has")
 
     def _spec(self, feature: str) -> TaskSpec:
         """The ``TaskSpec`` for ``feature``: the torso's kinds (``features_of``), the whole
         observation, or a point feature (``sags_brax.envs.bodies``: a body's position,
         which is then the position plane too, with goals around where it rests)."""
         name = self.name
-        one_d = name in ONE_D
+        one_d = facts(name).one_d
         pos_names = ("x",) if one_d else ("x", "y")
         p = len(pos_names)
         kinds = features_of(name)
@@ -205,7 +240,7 @@ class SuiteEnv(Env):
             position_names=pos_names, position=pos,
             goal_dims=None if feature == "obs" else tuple(range(len(pos_names))),
             zero_dims=zero, bounds=None, goal_origin=origin,
-            protocol=PROTOCOLS.get(name, SUITE_PROTOCOL),
+            protocol=info(name).protocol,
             render=RenderSpec(lambda: self.sys.mj_model,
                               lambda s: s.pipeline_state.q, ("track", "side"), track=True),
             start_names=self._start_names(pos_names if feature in kinds else ("x", "y")[:p]),
@@ -246,18 +281,20 @@ class SuiteEnv(Env):
         nxt = self._observed(self._env.step(state, jnp.clip(action, -1.0, 1.0)))
         ps = nxt.pipeline_state
         bad = ~(_finite(ps.q) & _finite(ps.qd) & _finite(nxt.obs))
-        stop = bad | (state.info["bad"] > 0)
-        if self.terminate:
-            stop = stop | (state.done > 0)
+        stop = bad | (state.info["bad"] > 0) | (state.done > 0)  # done: 0 unless ending
         out = jax.tree.map(lambda new, old: jnp.where(stop, old, new), nxt, state)
         return self._clean(out, state, jnp.maximum(state.info["bad"], bad.astype(jnp.float32)))
 
     def _clean(self, state: State, prev: State, bad) -> State:
-        """Same keys and dtypes from reset on; reward 0 (SAGS brings its own)."""
-        done = state.done if self.terminate else jnp.zeros((), jnp.float32)
+        """Same keys and dtypes from reset on; reward 0 (SAGS brings its own); done by
+        Brax's rule (``terminate``) or by a fall (``end_on_flip``), else never."""
+        done = jnp.asarray(state.done if self.terminate else 0.0, jnp.float32)
+        if self.end_on_flip:
+            flipped = self.spec.up_cosine(state.pipeline_state.q) < UPRIGHT_COSINE
+            done = jnp.maximum(done, flipped.astype(jnp.float32))
         info = {**prev.info, "bad": bad}
         return state.replace(reward=jnp.zeros((), jnp.float32),
-                             done=jnp.asarray(done, jnp.float32), info=info)
+                             done=done, info=info)
 
     @property
     def observation_size(self) -> int:
@@ -303,7 +340,7 @@ def up_cosine(mj: mujoco.MjModel):
         if (mj.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
                 and abs(abs(float(mj.jnt_axis[j][1])) - 1.0) < 1e-6):
             k = int(mj.jnt_qposadr[j])
-            return lambda q: np.cos(q[..., k])
+            return lambda q: jnp.cos(q[..., k])
     return None
 
 

@@ -3,18 +3,16 @@
 
 from __future__ import annotations
 
-import math
-
 import jax
 import numpy as np
 
-from sags_brax.planning import ATTENTION_RULES
+from sags_brax import batched, planning
+from sags_brax.errors import InputError
 from sags_brax.render.clips import (
     Clip,
     as_items,
     check_goal,
     check_points,
-    check_radius,
     check_skill,
 )
 from sags_brax.render.common import (
@@ -36,11 +34,12 @@ def _fmt(points) -> str:
 
 def check_request(agent, skills=None, random: int = 0, goal=None, waypoints=None,
                   steps: int = 200, alpha: float = 0.01, start=None, radius=None,
-                  rule: str = "direction"):
+                  rule: str | None = None):
     """Validate what ``plan_clips`` is asked to film, before any work: ``(skills, goals,
-    routes, radius)`` (lists of arrays; the radius resolved to the spec's by default), or a
-    one-line ``RenderError``. Goals and waypoints are points of ``agent.spec``'s position
-    plane (``x, y``; ``x`` for halfcheetah), inside its arena if it has one."""
+    routes, settings)`` (lists of arrays; the ``planning.PlanSettings`` of the env's
+    protocol with ``alpha``, ``radius`` and ``rule`` where given), or a one-line
+    ``RenderError``. Goals and waypoints are points of ``agent.spec``'s position plane
+    (``x, y``; ``x`` for halfcheetah), inside its arena if it has one."""
     spec = agent.spec
     if spec.render is None:
         raise RenderError(f"{spec.name} cannot be filmed: its spec has no render")
@@ -49,35 +48,23 @@ def check_request(agent, skills=None, random: int = 0, goal=None, waypoints=None
     routes = [check_points(w, "waypoint", spec) for w in as_items(waypoints, 2)]
     if isinstance(random, bool) or not isinstance(random, (int, np.integer)) or random < 0:
         raise RenderError(f"random must be a whole number >= 0, got {random!r}")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise RenderError(f"steps must be a whole number >= 1, got {steps!r}")
-    if rule not in ATTENTION_RULES:
-        raise RenderError(f"unknown attention rule {rule!r}; allowed: "
-                          f"{', '.join(ATTENTION_RULES)}")
-    radius = check_radius(spec.protocol.radius if radius is None else radius)
-    if isinstance(alpha, bool) or not (isinstance(alpha, (int, float, np.floating))
-                                       and math.isfinite(alpha) and alpha >= 0):
-        raise RenderError(f"alpha (acting temperature) must be a finite number >= 0, got "
-                          f"{alpha!r}")
+    planning.check_request(RenderError, steps=steps)
+    settings = planning.plan_settings(spec.protocol, radius, alpha, rule, error=RenderError)
     if not (ws or random or goals or routes):
         raise RenderError("nothing to film: give skills, random skills, a goal or waypoints")
     if (goals or routes) and not spec.can_plan:
         raise RenderError(f"{spec.name} with features {spec.feature!r} cannot plan to goals: "
                           "its features do not hold the position")
-    if start is not None:
-        s = np.asarray(start, np.float64).reshape(-1)
-        sizes = sorted({spec.position_size, spec.start_size})
-        if s.shape[0] not in sizes:
-            raise RenderError(f"start must be {','.join(spec.start_names)}"
-                              + (f" or {','.join(spec.position_names)}" if len(sizes) > 1
-                                 else "") + f", got {s.tolist()}")
-        check_points(s[:spec.position_size], "start", spec)
-    return ws, goals, routes, radius
+    try:
+        batched.check_start(spec, start)
+    except InputError as e:
+        raise RenderError(str(e)) from None
+    return ws, goals, routes, settings
 
 
 def plan_clips(agent, skills=None, random: int = 0, goal=None, waypoints=None,
                steps: int = 200, alpha: float = 0.01, seed: int = 0, start=None,
-               radius=None, rule: str = "direction",
+               radius=None, rule: str | None = None,
                stop_at_arrival: bool = True) -> list[Clip]:
     """Run the agent (its jitted rollouts) and record what the camera needs: one ``Clip``
     per given skill, then per random skill, per goal, per waypoint route.
@@ -87,26 +74,35 @@ def plan_clips(agent, skills=None, random: int = 0, goal=None, waypoints=None,
     point of the position plane or a list; ``waypoints``: one ``[k, P]`` route or a list.
     ``steps`` is the rollout length, or the planning budget for goals and waypoints; with
     ``stop_at_arrival`` a planned clip ends half a second after reaching its last target.
-    ``radius`` defaults to the spec's arrival radius.
+    ``radius`` and ``rule`` default to the env's protocol's.
     """
-    ws, goals, routes, radius = check_request(agent, skills, random, goal, waypoints, steps,
-                                              alpha, start, radius, rule)
+    ws, goals, routes, settings = check_request(agent, skills, random, goal, waypoints, steps,
+                                                alpha, start, radius, rule)
+    return _clips(agent, ws, goals, routes, int(random), int(steps), settings, seed, start,
+                  stop_at_arrival)
+
+
+def _clips(agent, ws, goals, routes, random: int, steps: int, settings, seed: int, start,
+           stop_at_arrival: bool) -> list[Clip]:
+    """``plan_clips`` of a request as ``check_request`` checked it."""
     key = jax.random.PRNGKey(seed)
     k_rand, key = jax.random.split(key)
     if random:
-        ws += [np.asarray(x, np.float64) for x in agent.sample_skills(k_rand, int(random))]
+        ws = ws + [np.asarray(x, np.float64) for x in agent.sample_skills(k_rand, random)]
     after = max(1, int(round(default_fps(agent.env) / 2)))  # frames kept after arrival
     clips = []
     keys = jax.random.split(key, len(ws) + len(goals) + len(routes))
+    radius = settings.radius
     for i, w in enumerate(ws):
-        rec = agent.rollout(np.asarray(w, np.float32), steps, keys[i], alpha=alpha, start=start)
-        clip = _clip(rec, None, radius)
+        recs = batched.rollouts(agent, np.asarray(w, np.float32)[None], steps,
+                                settings.alpha, keys[i], start)
+        clip = _clip({k: v[0] for k, v in recs.items()}, None, radius)
         clip.label = "skill " + ",".join(f"{x:.3g}" for x in w)
         clips.append(clip)
     for j, tgt in enumerate(goals + routes):
-        rec, _ = agent.follow(tgt, max_steps=steps, radius=radius, key=keys[len(ws) + j],
-                              alpha=alpha, rule=rule, start=start)
-        clip = _clip(rec, tgt, radius)
+        recs, _ = batched.plans(agent, np.asarray(tgt, np.float32)[None], steps, settings,
+                                keys[len(ws) + j], start)
+        clip = _clip({k: v[0] for k, v in recs.items()}, tgt, radius)
         rch = clip.reached()
         if stop_at_arrival and rch[-1] >= 0:
             clip = clip.cut(rch[-1] + 1 + after)
@@ -125,7 +121,7 @@ def _clip(rec: dict, targets, radius: float) -> Clip:
 
 def render_agent(agent, out_path, skills=None, random: int = 0, goal=None, waypoints=None,
                  *, steps: int = 200, alpha: float = 0.01, seed: int = 0, start=None,
-                 radius=None, rule: str = "direction", stop_at_arrival: bool = True,
+                 radius=None, rule: str | None = None, stop_at_arrival: bool = True,
                  width: int = 320, height: int = 240, fps: float | None = None,
                  camera: str | None = None, layout: str = "tile", cols: int | None = None,
                  trail: bool = True) -> dict:
@@ -137,10 +133,10 @@ def render_agent(agent, out_path, skills=None, random: int = 0, goal=None, waypo
         agent = sags_brax.load("runs/a8")
         render_agent(agent, "clip.mp4", random=4, goal=[0.5, -0.3], layout="tile")
 
-    ``radius`` defaults to the spec's arrival radius, ``camera`` to its first camera,
-    ``fps`` to real time (``1 / env.dt``; 20 for Amoeba). Returns ``render_poses``'s dict
-    plus ``clips``: one line describing each rollout, in tile order (row by row) or in
-    sequence order.
+    ``radius`` and ``rule`` default to the env's protocol's, ``camera`` to its first
+    camera, ``fps`` to real time (``1 / env.dt``; 20 for Amoeba). Returns
+    ``render_poses``'s dict plus ``clips``: one line describing each rollout, in tile
+    order (row by row) or in sequence order.
     """
     spec = agent.spec
     fps = default_fps(agent.env) if fps is None else fps
@@ -153,11 +149,11 @@ def render_agent(agent, out_path, skills=None, random: int = 0, goal=None, waypo
     check_layout(layout)
     if cols is not None:
         grid(1, cols)
-    _, _, _, radius = check_request(agent, skills, random, goal, waypoints, steps, alpha,
-                                    start, radius, rule)
+    ws, goals, routes, settings = check_request(agent, skills, random, goal, waypoints,
+                                                steps, alpha, start, radius, rule)
     gl_backend()  # fail on missing GL before the rollouts compile
-    clips = plan_clips(agent, skills, random, goal, waypoints, steps, alpha, seed, start,
-                       radius, rule, stop_at_arrival)
+    clips = _clips(agent, ws, goals, routes, int(random), int(steps), settings, seed, start,
+                   stop_at_arrival)
     res = film_clips(clips, out_path, agent.env, width=width, height=height, fps=fps,
                      camera=camera, layout=layout, cols=cols, trail=trail)
     res["clips"] = [c.label for c in clips]

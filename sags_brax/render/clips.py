@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 
 from sags_brax.errors import InputError
+from sags_brax.planning import check_value
 from sags_brax.render.common import RenderError
 from sags_brax.render.scene import on_floor
 
@@ -67,14 +68,6 @@ def check_goal(goal, spec) -> np.ndarray:
     return g
 
 
-def check_radius(radius) -> float:
-    """An arrival radius: a finite number > 0."""
-    if isinstance(radius, bool) or not (isinstance(radius, (int, float, np.floating))
-                                        and np.isfinite(radius) and radius > 0):
-        raise RenderError(f"radius must be a finite number > 0, got {radius!r}")
-    return float(radius)
-
-
 def check_skill(w, skills: int) -> np.ndarray:
     """A skill ``w = A * C`` with ``skills`` entries, L1-normalised (as the attention is)."""
     arr = np.asarray(w, np.float64).reshape(-1)
@@ -123,7 +116,7 @@ def make_clips(rollouts, goals, waypoints, radius: float, spec, nq: int) -> list
     ``qpos`` and ``pos``) with their targets: ``goals`` / ``waypoints`` None, one item for
     every rollout, or one (or None) per rollout. Without records the position is the
     first ``P`` entries of ``qpos`` (the torso's x, y for every env here)."""
-    radius = check_radius(radius)
+    radius = float(check_value("radius", radius, error=RenderError))
     items = _rollouts(rollouts)
     if not items:
         raise RenderError("nothing to film: no rollouts given")

@@ -47,8 +47,8 @@ def frame_stream(clips: list[Clip], env, width: int, height: int, camera: str | 
                  layout: str, cols: int | None, trail: bool, hold: int, stats: Stats,
                  model: mujoco.MjModel | None = None):
     """Yield the video's frames (uint8 ``[H, W, 3]``) of ``clips`` filmed as ``env`` (a
-    name, spec or env) films, timing the rendering in ``stats``."""
-    check_layout(layout)
+    name, spec or env) films, timing the rendering in ``stats`` (the layout as the caller
+    checked it)."""
     spec, _ = resolve(env)
     model = film_model(spec) if model is None else model
     view = scene.View(model, spec, camera)

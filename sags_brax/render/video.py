@@ -73,7 +73,8 @@ def render_poses(rollouts, out_path, goals=None, waypoints=None, *, env,
     Returns ``dict(path, frames, fps, fps_render, images, seconds_render, seconds_write,
     seconds_total, width, height, backend)``: ``fps_render`` is video frames rendered per
     second of rendering (a tiled frame counts once; ``images`` counts the tiles)."""
-    check_size(width, height, 1.0)
+    check_size(width, height, 1.0 if fps is None else fps)
+    check_suffix(out_path)
     spec, obj, model, clips = prepare(rollouts, goals, waypoints, env, radius, camera,
                                       layout, cols)
     fps = default_fps(obj) if fps is None else fps
@@ -86,9 +87,8 @@ def film_clips(clips, out_path, env, *, width: int, height: int, fps: float,
                camera: str | None, layout: str, cols: int | None, trail: bool,
                hold: int | None = None, model=None) -> dict:
     """Film ``clips`` (``sags_brax.render.Clip``) as ``env`` (name, spec or env) films into
-    ``out_path``; ``render_poses``'s dict."""
-    check_size(width, height, fps)
-    check_suffix(out_path)
+    ``out_path``; ``render_poses``'s dict. The sizes, frame rate, layout and file name as
+    the public entry points (``render_poses``, ``render_agent``) checked them."""
     hold = int(round(fps / 2)) if hold is None else int(hold)
     stats = Stats()
     t0 = time.perf_counter()
