@@ -17,18 +17,20 @@ class Networks(NamedTuple):
     method: Any  # sags_brax.methods: the skill prior, the encoder and its objective
 
 
-def make_env(config: Config, training: bool = False):
-    """The env of ``config`` with its options (features, starts, backend, termination);
-    ``training``: the trainer's, whose episodes also end on a fall where
-    ``config.end_on_flip`` (the eval's stay whole)."""
+def make_env(config: Config):
+    """The env of ``config`` with its options (features, starts, backend, termination)."""
     kw = dict(random_start=config.random_start)
     if config.encoder_features is not None:
         kw["features"] = config.encoder_features
     if envs.info(config.env).suite:
         kw.update(backend=config.backend, terminate=config.terminate)
-        if training and config.end_on_flip:
-            kw["end_on_flip"] = True
     return envs.make(config.env, **kw)
+
+
+def training_env(config: Config, env):
+    """The trainer's view of ``env``: itself, or where ``config.end_on_flip`` the same
+    built env with episodes that end on a fall (the eval's stay whole)."""
+    return env.ending_on_flip() if config.end_on_flip else env
 
 
 def make_networks(config: Config, env) -> Networks:

@@ -150,9 +150,8 @@ def run_programs(configs: list[Config], devices: int | None = None) -> RunProgra
     members' configs share one env and one set of networks."""
     config, sweep = configs[0], len(configs) > 1
     mesh = parallel.check_devices(devices, config, len(configs) if sweep else None)
-    env = make_env(config)  # the eval's (whole episodes)
-    train_env = make_env(config, training=True) if config.end_on_flip else env
-    init, step = make_train(config, train_env, mesh=None if sweep else mesh)
+    env = make_env(config)  # the eval's (whole episodes; the trainer's: build.training_env)
+    init, step = make_train(config, env, mesh=None if sweep else mesh)
     nets = make_networks(config, env)
     if sweep:
         # constants of the compiled program (the same on every process)

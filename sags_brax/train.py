@@ -33,7 +33,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from sags_brax.buffer import EpisodeBuffer
-from sags_brax.build import Networks, init_networks, make_env, make_networks
+from sags_brax.build import Networks, init_networks, make_env, make_networks, training_env
 from sags_brax.config import Config
 from sags_brax.networks import rate_update
 from sags_brax.parallel import split
@@ -108,8 +108,9 @@ def relabel_way(cfg: Config) -> str:
 def make_trainer(config: Config, env=None, mesh=None) -> Trainer:
     """The ``Trainer`` of ``config``. ``mesh`` (``sags_brax.parallel``): the episodes of an
     iteration and every minibatch are split over its devices; the program and its result
-    are otherwise the same. ``env`` left out: ``make_env(config, training=True)``."""
-    env = env if env is not None else make_env(config, training=True)
+    are otherwise the same. ``env`` (default ``make_env(config)``) is trained on as
+    ``build.training_env`` gives it."""
+    env = training_env(config, env if env is not None else make_env(config))
     nets = make_networks(config, env)
     return Trainer(cfg=config, env=env, learner=nets.learner, method=nets.method,
                    enc_tx=nets.method.optimizer(1.0, config.weight_decay),

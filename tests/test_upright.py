@@ -51,13 +51,13 @@ def test_end_on_flip_freezes_a_fallen_body_in_training_only():
     import jax
     import jax.numpy as jnp
 
-    from sags_brax.build import make_env
+    from sags_brax.build import make_env, training_env
     from sags_brax.config import ConfigError
     from sags_brax.errors import InputError
     from sags_brax.train import live_steps
 
     cfg = sags_brax.Config.for_env("halfcheetah", end_on_flip=True)
-    env = make_env(cfg, training=True)
+    env = training_env(cfg, make_env(cfg))
     assert env.end_on_flip and not make_env(cfg).end_on_flip
     s = env.reset(jax.random.PRNGKey(0))
     step = jax.jit(env.step)

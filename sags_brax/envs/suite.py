@@ -18,6 +18,7 @@ frozen, so that the trainer can drop the episode and count it (``sags_brax.train
 
 from __future__ import annotations
 
+import copy
 import inspect
 import warnings
 from types import MappingProxyType
@@ -202,11 +203,11 @@ class SuiteEnv(Env):
         self.feature = features or features_of(name)[0]
         if self.feature == "xy" and facts(name).one_d:
             self.feature = "x"  # the generic default name maps to the 1-D plane
-        self.end_on_flip = bool(end_on_flip)
+        self.end_on_flip = False
         self.spec = self._spec(self.feature)
-        if self.end_on_flip and self.spec.up_cosine is None:
-            raise InputError(f"end_on_flip: {name} has no body that can fall over (no free "
-                             "root joint or pitch hinge); allowed only for one that has")
+        if end_on_flip:
+            self.ending_on_flip()  # refuses a body that cannot fall
+            self.end_on_flip = True
 
     def _spec(self, feature: str) -> TaskSpec:
         """The ``TaskSpec`` for ``feature``: the torso's kinds (``features_of``), the whole
@@ -255,6 +256,16 @@ class SuiteEnv(Env):
             return tuple(mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_JOINT, j)
                          for j in range(min(len(torso), mj.njnt)))
         return torso
+
+    def ending_on_flip(self) -> SuiteEnv:
+        """This env, sharing its built model, with episodes that end once the body has
+        fallen over (the trainer's with ``config.end_on_flip``: ``build.training_env``)."""
+        if self.spec.up_cosine is None:
+            raise InputError(f"end_on_flip: {self.name} has no body that can fall over (no "
+                             "free root joint or pitch hinge); allowed only for one that has")
+        out = copy.copy(self)
+        out.end_on_flip = True
+        return out
 
     # -- Brax Env API --
     def reset(self, rng: jax.Array) -> State:
