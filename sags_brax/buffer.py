@@ -8,7 +8,9 @@ twice per transition), while Brax's queues flatten transitions and only expose s
 Each episode keeps the policy's observations and the encoder's features (``env.spec``'s
 ``features``: for the suite they come from the physics state, not the observation), the
 skill ``(A, C)``, the actions (indices into an action table, or continuous vectors) and
-the SAGS rewards.
+the SAGS rewards, and where an episode has ended (a suite body's fall or Brax's
+termination: the trainer's ``end_on_flip`` / ``terminate``), so that the learner bootstraps
+no value past an end.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class Batch(NamedTuple):
     c: jax.Array
     action: jax.Array
     reward: jax.Array
+    done: jax.Array | float = 0.0   # 1 where s_{t+1} has ended: no value after it
+    alive: jax.Array | float = 1.0  # 0 where s_t had ended already: a frozen step
 
 
 @struct.dataclass
@@ -41,6 +45,7 @@ class EpisodeBuffer:
     c: jax.Array        # [capacity, n] conditions
     action: jax.Array   # [capacity, T, *action_shape] (int32 indices or float vectors)
     reward: jax.Array   # [capacity, T] SAGS reward (stored at collection or relabelled)
+    ended: jax.Array    # [capacity, T + 1] 1 where the episode has ended by that state
     size: jax.Array     # int32: episodes filled
     ptr: jax.Array      # int32: next slot to write
 
@@ -54,6 +59,7 @@ class EpisodeBuffer:
             c=jnp.zeros((capacity, n), jnp.float32),
             action=jnp.zeros((capacity, steps) + tuple(action_shape), action_dtype),
             reward=jnp.zeros((capacity, steps), jnp.float32),
+            ended=jnp.zeros((capacity, steps + 1), jnp.float32),
             size=jnp.zeros((), jnp.int32),
             ptr=jnp.zeros((), jnp.int32),
         )
@@ -66,8 +72,9 @@ class EpisodeBuffer:
         """The ``k`` slots the next ``insert`` of ``k`` episodes writes."""
         return (self.ptr + jnp.arange(k)) % self.capacity
 
-    def insert(self, obs, feat, a, c, action, reward) -> EpisodeBuffer:
-        """Write a batch of episodes at the ring pointer, overwriting the oldest."""
+    def insert(self, obs, feat, a, c, action, reward, ended=None) -> EpisodeBuffer:
+        """Write a batch of episodes at the ring pointer, overwriting the oldest
+        (``ended`` ``[k, T + 1]``: none has ended where left out)."""
         k = obs.shape[0]
         idx = self.slots(k)
         return self.replace(
@@ -77,6 +84,7 @@ class EpisodeBuffer:
             c=self.c.at[idx].set(c),
             action=self.action.at[idx].set(action),
             reward=self.reward.at[idx].set(reward),
+            ended=self.ended.at[idx].set(0.0 if ended is None else ended),
             size=jnp.minimum(self.size + k, self.capacity),
             ptr=(self.ptr + k) % self.capacity,
         )
@@ -92,7 +100,8 @@ class EpisodeBuffer:
     def gather(self, e: jax.Array, t: jax.Array) -> Batch:
         """The transitions at indices ``(e, t)``."""
         return Batch(self.obs[e, t], self.obs[e, t + 1], self.feat[e, t], self.feat[e, t + 1],
-                     self.a[e], self.c[e], self.action[e, t], self.reward[e, t])
+                     self.a[e], self.c[e], self.action[e, t], self.reward[e, t],
+                     self.ended[e, t + 1], 1.0 - self.ended[e, t])
 
     def sample(self, key: jax.Array, batch: int) -> Batch:
         """``batch`` uniform transitions (see ``gather``)."""

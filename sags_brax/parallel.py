@@ -103,7 +103,8 @@ def state_shardings(state, mesh: Mesh, members: bool = False):
         return jax.tree.map(lambda _: split_, state)
     sh = jax.tree.map(lambda _: repl, state)
     buf = state.buffer
-    buf_sh = buf.replace(**{f: split_ for f in ("obs", "feat", "a", "c", "action", "reward")},
+    buf_sh = buf.replace(**{f: split_ for f in ("obs", "feat", "a", "c", "action", "reward",
+                                                "ended")},
                          size=repl, ptr=repl)
     return sh.replace(buffer=buf_sh)
 

@@ -20,8 +20,9 @@ The skill prior, the reward and the encoder's objective are the method's
 (``sags_brax.methods``: SAGS's eq. 15 and J_L by default; DIAYN, METRA); "encoder" names
 whichever representation the method learns. Where training episodes can end (a suite
 body's fall, ``config.end_on_flip``, or Brax's termination), an ended episode stays
-frozen (reward 0 after), and ``config.alive_bonus`` adds a survival reward to each step
-before the end (``learned_reward``).
+frozen (reward 0 after), the buffer keeps where it ended (``Episodes.ended``) so that the
+learner takes no value past the end, and ``config.alive_bonus`` adds a survival reward
+to each step before the end (``learned_reward``).
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ class Episodes(NamedTuple):
     a: jax.Array       # [E, n] attention
     c: jax.Array       # [E, n] conditions
     action: jax.Array  # [E, T, ...] as stored
+    ended: jax.Array   # [E, T + 1] 1 where the episode has ended by that state (``done``)
     entropy: jax.Array  # the acting policy's mean entropy
     bad: jax.Array     # [E] episodes whose physics blew up (``drop_bad`` replaces them)
 
@@ -173,19 +175,25 @@ def rollout(tr: Trainer, policy, d: Draws, alpha) -> Episodes:
     env, spec, learner, by_row = tr.env, tr.env.spec, tr.learner, tr.by_row
     w = d.a * d.c
 
+    ends = tr.cfg.end_on_flip or tr.cfg.terminate  # else ``done`` means nothing here
+    ended = (lambda s: (s.done > 0).astype(jnp.float32)) if ends else (
+        lambda s: jnp.zeros(s.obs.shape[:1], jnp.float32))
+
     def body(state, noise):
         act, stored, ent = learner.act(policy, state.obs, w, None, alpha, alpha=alpha,
                                        noise=by_row(noise))
         nxt = by_row(jax.vmap(env.step)(state, act))
-        return nxt, (state.obs, jax.vmap(spec.features)(state), stored, ent)
+        return nxt, (state.obs, jax.vmap(spec.features)(state), stored, ended(state), ent)
 
-    last, (obs, feat, actions, entropy) = jax.lax.scan(body, by_row(d.start), d.noise)
+    last, (obs, feat, actions, end, entropy) = jax.lax.scan(body, by_row(d.start), d.noise)
     obs = jnp.concatenate([obs, last.obs[None]], axis=0)  # [T + 1, E, obs]
     feat = jnp.concatenate([feat, jax.vmap(spec.features)(last)[None]], axis=0)
+    end = jnp.concatenate([end, ended(last)[None]], axis=0)
     bad = last.info["bad"] > 0 if "bad" in last.info else jnp.zeros((d.a.shape[0],), bool)
-    obs, feat, actions = (by_row(jnp.swapaxes(x, 0, 1)) for x in (obs, feat, actions))
+    obs, feat, actions, end = (by_row(jnp.swapaxes(x, 0, 1))
+                               for x in (obs, feat, actions, end))
     return Episodes(obs=obs, feat=feat, a=by_row(d.a), c=by_row(d.c), action=actions,
-                    entropy=entropy.mean(), bad=bad)
+                    ended=end, entropy=entropy.mean(), bad=bad)
 
 
 def drop_bad(ep: Episodes) -> Episodes:
@@ -196,7 +204,7 @@ def drop_bad(ep: Episodes) -> Episodes:
     def clean(x):
         return jnp.where(ep.bad.reshape((-1,) + (1,) * (x.ndim - 1)), x[good][None], x)
     return ep._replace(**{k: clean(getattr(ep, k)) for k in ("obs", "feat", "a", "c",
-                                                             "action")})
+                                                             "action", "ended")})
 
 
 def rewards(tr: Trainer, enc_params, feat, a, c, scale):
@@ -233,7 +241,8 @@ def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
     E, T = tr.cfg.num_envs, tr.cfg.episode_length
     if tr.relabel == "buffer":  # one pass over the whole buffer, the new episodes included
         new = ts.buffer.slots(E)
-        buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action, jnp.zeros((E, T)))
+        buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action, jnp.zeros((E, T)),
+                                  ep.ended)
         r_all, lat_all = rewards(tr, ts.enc_params, buffer.feat, buffer.a, buffer.c,
                                  hp["reward_scale"])
         buffer = buffer.replace(reward=learned_reward(tr, r_all, buffer.obs[:, :-1],
@@ -242,7 +251,8 @@ def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
     else:
         r, lat = rewards(tr, ts.enc_params, ep.feat, ep.a, ep.c, hp["reward_scale"])
         buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action,
-                                  learned_reward(tr, r, ep.obs[:, :-1], ep.obs[:, 1:]))
+                                  learned_reward(tr, r, ep.obs[:, :-1], ep.obs[:, 1:]),
+                                  ep.ended)
     return Collected(agent=agent, buffer=buffer, episodes=ep, reward=r, latent=lat)
 
 

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from sags_brax.agents.sac import SACLearner, tanh_log_prob
 from sags_brax.buffer import Batch
@@ -95,3 +96,41 @@ def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_
     assert noise.shape == (16, 2)
     other = learner.act(params, obs, w, None, 0.1, noise=learner.noise(jax.random.PRNGKey(4), 16))
     assert not np.allclose(np.asarray(other[0]), np.asarray(ahead[0]))
+
+
+def _constant_batch(B, done, alive, reward=1.0):
+    ones = jnp.ones((B, 1))
+    return Batch(obs=ones, next_obs=ones, feat=ones, next_feat=ones, a=ones, c=ones,
+                 action=jnp.zeros((B, 1)), reward=jnp.full((B,), reward),
+                 done=jnp.full((B,), done), alive=jnp.full((B,), alive))
+
+
+def test_an_ended_next_state_is_terminal_and_a_cut_one_bootstraps():
+    """``y = r + gamma (1 - done) (Q' - alpha log pi')``: reward 1 for ever at discount
+    0.5 is worth 2; with every next state ended it is worth the reward alone, 1."""
+    cfg = Config(skills=1, discount=0.5, alpha=1e-6, lr=3e-3, hidden_layers=1,
+                 hidden_size=32, tau=0.1, terminate=True)
+    learner = SACLearner(cfg, SimpleNamespace(observation_size=1, action_size=1))
+    for done, want in ((1.0, 1.0), (0.0, 2.0)):
+        state = learner.init(jax.random.PRNGKey(0), cfg.hyper())
+        state, m = jax.jit(lambda s, b: jax.lax.scan(
+            lambda st, k: learner.update(st, b, k, cfg.hyper()), s,
+            jax.random.split(jax.random.PRNGKey(1), 1500)))(state, _constant_batch(64, done, 1.0))
+        assert float(m["q_mean"][-1]) == pytest.approx(want, abs=0.05), done
+
+
+def test_the_temperature_and_policy_learn_only_where_the_episode_goes_on():
+    """Where episodes can end, frozen steps after an end (``alive`` 0) carry no weight in
+    the actor's and the temperature's losses: with none alive both stay as they are."""
+    cfg = Config(skills=1, alpha=0.1, lr=3e-3, hidden_layers=1, hidden_size=32,
+                 alpha_mode="tuned", target_entropy=0.0, terminate=True)
+    learner = SACLearner(cfg, SimpleNamespace(observation_size=1, action_size=1))
+    s0 = learner.init(jax.random.PRNGKey(0), cfg.hyper())
+    frozen, _ = learner.update(s0, _constant_batch(64, 1.0, 0.0, 0.0), jax.random.PRNGKey(1),
+                               cfg.hyper())
+    assert float(frozen.log_alpha) == float(s0.log_alpha)
+    same = jax.tree.map(lambda x, y: bool(jnp.all(x == y)), frozen.actor, s0.actor)
+    assert all(jax.tree.leaves(same))
+    live, _ = learner.update(s0, _constant_batch(64, 0.0, 1.0, 0.0), jax.random.PRNGKey(1),
+                             cfg.hyper())
+    assert float(live.log_alpha) != float(s0.log_alpha)  # the same step, alive: it moves

@@ -6,12 +6,19 @@ SAGS policy for continuous action spaces (Brax's suite).
 - Twin soft Q-functions ``Q_k(obs, w, a)`` with Polyak-averaged targets
   (``target <- tau * online + (1 - tau) * target`` each update).
 - Critic loss: ``sum_k (Q_k(s, a) - y)^2 / 2`` with
-  ``y = r + gamma * (min_k Q_k_target(s', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``
-  (episodes are cut by length, never ended: no terminal mask).
+  ``y = r + gamma * (1 - done) * (min_k Q_k_target(s', a') - alpha * log pi(a' | s'))``,
+  ``a' ~ pi(s')``; ``done`` is 1 where ``s'`` has ended (a suite body's fall with
+  ``end_on_flip``, or Brax's termination: ``Batch.done``) and 0 for an episode cut by
+  its length, which bootstraps.
 - Actor loss: ``alpha * log pi(a | s) - min_k Q_k(s, a)``, ``a ~ pi(s)`` reparameterised.
 - Temperature: fixed at ``config.alpha`` (the paper's), or with ``config.alpha_mode =
   "tuned"`` learned to a target entropy (``config.target_entropy``, default
   ``-action_size``) by the loss ``-log alpha * (log pi + target_entropy)``.
+- Where episodes can end, the actor's and the temperature's losses are means over the
+  steps of episodes still going (``Batch.alive``): a frozen state after an end has a flat
+  Q, so its policy would drift to the widest entropy there and, counted in the mean,
+  hold the temperature's target while the live states' policy stays far below it (the
+  Ant measured 1.3 nats at ended states, -4.7 at live ones: docs/suite.md).
 - Optional observation normalisation (``config.obs_norm``): running mean and std of the
   collected observations (Brax's ``running_statistics``), applied to actor and critics.
 
@@ -61,6 +68,12 @@ class SACState:
     steps: jax.Array
 
 
+def _mean(x: jax.Array, weight: jax.Array) -> jax.Array:
+    """The mean of ``x`` over the entries of weight 1 (0 if there are none)."""
+    weight = jnp.broadcast_to(weight, x.shape)  # a Batch's default: a scalar
+    return jnp.sum(x * weight) / jnp.maximum(jnp.sum(weight), 1.0)
+
+
 def tanh_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
     """``log pi(tanh(u))`` of the tanh-Gaussian, summed over action dimensions:
     ``log N(u; mu, sigma) - sum log(1 - tanh(u)^2)``, the correction computed stably as
@@ -87,6 +100,7 @@ class SACLearner:
         self.critic_net = Critics(hidden=hidden)
         self.tx = optax.adam(1.0)  # actor, critics and temperature: scaled by hp["lr"]
         self.tuned = config.alpha_mode == "tuned"
+        self.ends = bool(config.end_on_flip or config.terminate)  # episodes can end
         self.target_entropy = (-float(self.act_size) if config.target_entropy is None
                                else float(config.target_entropy))
 
@@ -171,7 +185,11 @@ class SACLearner:
 
         a_next, logp_next = self._sample(state.actor, stats, batch.next_obs, w, k_next)
         q_next = jnp.min(self._q(state.target, stats, batch.next_obs, w, a_next), axis=-1)
-        y = jax.lax.stop_gradient(batch.reward + cfg.discount * (q_next - alpha * logp_next))
+        # an ended s' (batch.done) is terminal: no value and no entropy after it
+        y = jax.lax.stop_gradient(batch.reward + cfg.discount * (1.0 - batch.done)
+                                  * (q_next - alpha * logp_next))
+        # the policy and temperature learn where the episode goes on (batch.alive)
+        mean = _mean if self.ends else (lambda x, _: jnp.mean(x))
 
         def critic_loss(p):
             q = self._q(p, stats, batch.obs, w, batch.action)
@@ -184,14 +202,14 @@ class SACLearner:
         def actor_loss(p):
             a, logp = self._sample(p, stats, batch.obs, w, k_pi)
             q = jnp.min(self._q(critic, stats, batch.obs, w, a), axis=-1)
-            return jnp.mean(alpha * logp - q), logp
+            return mean(alpha * logp - q, batch.alive), logp
 
         (a_loss, logp), g = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
         actor, actor_opt = rate_update(self.tx, hp["lr"], g, state.actor_opt, state.actor)
 
         log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
         if self.tuned:
-            ent_gap = jax.lax.stop_gradient(logp + self.target_entropy).mean()
+            ent_gap = mean(jax.lax.stop_gradient(logp + self.target_entropy), batch.alive)
             g = -ent_gap  # d/d log_alpha of -log_alpha * (log pi + target_entropy)
             log_alpha, alpha_opt = rate_update(self.tx, hp["lr"], g, alpha_opt, log_alpha)
 
@@ -200,4 +218,4 @@ class SACLearner:
                        actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt,
                        obs_stats=stats, steps=state.steps + 1)
         return new, {"q_loss": c_loss, "q_mean": q_mean, "actor_loss": a_loss,
-                     "alpha": jnp.exp(log_alpha), "policy_entropy": -logp.mean()}
+                     "alpha": jnp.exp(log_alpha), "policy_entropy": -mean(logp, batch.alive)}

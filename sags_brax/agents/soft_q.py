@@ -48,7 +48,7 @@ def _sample(key, logits, noise=None):
 
 
 def td_loss(q_sa: jax.Array, reward: jax.Array, q_next_target: jax.Array, alpha: float,
-            discount: float) -> jax.Array:
+            discount) -> jax.Array:
     """Mean squared soft Bellman error, ``(Q(s, a) - (r + gamma V_target(s')))^2``."""
     target = reward + discount * soft_value(q_next_target, alpha)
     return jnp.mean((q_sa - jax.lax.stop_gradient(target)) ** 2)
@@ -128,7 +128,9 @@ class SoftQLearner:
             q = self.net.apply(p, q_input(batch.obs, w))
             q_sa = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
             q_next = self.net.apply(state.target, q_input(batch.next_obs, w))
-            return td_loss(q_sa, batch.reward, q_next, alpha, cfg.discount), q_sa.mean()
+            # an ended s' (batch.done) is terminal: no soft value after it
+            return td_loss(q_sa, batch.reward, q_next, alpha,
+                           cfg.discount * (1.0 - batch.done)), q_sa.mean()
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q)
         q, opt = rate_update(self.tx, hp["lr"], grads, state.opt, state.q)

@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--iterations", type=int, help="training iterations (default: the env's)")
     p.add_argument("--skills", type=int, help="skills (DIAYN's K, METRA's dimension; "
-                   "default 8)")
+                   "default: the env's)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a config field for every method (repeatable)")
     p.add_argument("--eval-seed", type=int, default=0, help="seed of the eval's goals and "
