@@ -35,6 +35,7 @@ class Batch(NamedTuple):
     reward: jax.Array
     done: jax.Array | float = 0.0   # 1 where s_{t+1} has ended: no value after it
     alive: jax.Array | float = 1.0  # 0 where s_t had ended already: a frozen step
+    steps: jax.Array | float = 1.0  # the env steps from s_t to s_{t+1} (``gather``'s n)
 
 
 @struct.dataclass
@@ -97,11 +98,29 @@ class EpisodeBuffer:
         t = jax.random.randint(kt, shape, 0, self.action.shape[1])
         return e, t
 
-    def gather(self, e: jax.Array, t: jax.Array) -> Batch:
-        """The transitions at indices ``(e, t)``."""
-        return Batch(self.obs[e, t], self.obs[e, t + 1], self.feat[e, t], self.feat[e, t + 1],
-                     self.a[e], self.c[e], self.action[e, t], self.reward[e, t],
-                     self.ended[e, t + 1], 1.0 - self.ended[e, t])
+    def gather(self, e: jax.Array, t: jax.Array, n: int = 1, discount: float = 1.0) -> Batch:
+        """The transitions at indices ``(e, t)``; with ``n`` > 1 the n-step ones: from
+        ``s_t`` to ``s_{t+m}``, ``m`` the ``n`` steps or fewer where the episode ends
+        (``ended``) or is cut (its last state) first, the reward ``sum_k discount^k
+        r_{t+k}`` over those ``m`` steps, ``steps`` = ``m``."""
+        if n == 1:
+            return Batch(self.obs[e, t], self.obs[e, t + 1], self.feat[e, t],
+                         self.feat[e, t + 1], self.a[e], self.c[e], self.action[e, t],
+                         self.reward[e, t], self.ended[e, t + 1], 1.0 - self.ended[e, t])
+        T = self.action.shape[1]
+        idx = t[..., None] + jnp.arange(n)                      # [..., n] the steps
+        inside = (idx < T).astype(jnp.float32)
+        idx = jnp.minimum(idx, T - 1)
+        ends = self.ended[e[..., None], idx + 1] * inside       # an end at s_{t+k+1}
+        # step k counts while no end came before it: inside, and no end at s_{t+1..t+k}
+        counts = inside * jnp.cumprod(1.0 - jnp.pad(ends[..., :-1], [(0, 0)] * t.ndim
+                                                    + [(1, 0)]), axis=-1)
+        m = counts.sum(-1).astype(jnp.int32)
+        weights = counts * discount ** jnp.arange(n, dtype=jnp.float32)
+        reward = jnp.sum(weights * self.reward[e[..., None], idx], axis=-1)
+        return Batch(self.obs[e, t], self.obs[e, t + m], self.feat[e, t], self.feat[e, t + m],
+                     self.a[e], self.c[e], self.action[e, t], reward, self.ended[e, t + m],
+                     1.0 - self.ended[e, t], m.astype(jnp.float32))
 
     def sample(self, key: jax.Array, batch: int) -> Batch:
         """``batch`` uniform transitions (see ``gather``)."""

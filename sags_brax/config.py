@@ -76,6 +76,13 @@ class Config:
     alive_bonus: float = _f(0.0, "added to the reward of every training step of an episode "
                             "that has not ended (end_on_flip, terminate): a survival reward, "
                             "as Brax's healthy_reward; 0: off", lo=0.0, hi=1e6)
+    action_cost: float = _f(0.0, "subtracted, times the action's squared norm, from the "
+                            "reward of every training step before an episode's end: a "
+                            "control cost, as Brax's ctrl_cost_weight (continuous actions "
+                            "only); 0: off", lo=0.0, hi=1e6)
+    restart_on_end: bool = _f(False, "where a training episode ends (end_on_flip, "
+                              "terminate), start the env afresh for the iteration's steps "
+                              "left (as Brax's auto-reset) instead of keeping it frozen")
     method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra, or a "
                      "probe of the learner on a fixed reward: oracle_direction, "
                      "oracle_forward (sags_brax.methods); only the skill prior, the intrinsic "
@@ -135,6 +142,8 @@ class Config:
     alpha: float = _f(0.25, "entropy temperature of soft Q-learning", lo=0.0, hi=100.0,
                       open_lo=True)
     discount: float = _f(0.9, "discount factor", lo=0.0, hi=1.0, open_hi=True)
+    n_step: int = _f(1, "the learner's returns over n env steps (stopping at an "
+                     "episode's end or cut), then its value; 1: one-step TD", lo=1, hi=10**4)
     lr: float = _f(1e-3, "Q-network learning rate (AdamW)", lo=0.0, hi=1.0, open_lo=True)
     weight_decay: float = _f(0.01, "AdamW weight decay (both networks)", lo=0.0, hi=1.0)
     batch_size: int = _f(256, "Q-learning minibatch (transitions)", lo=1, hi=10**6)
@@ -157,6 +166,8 @@ class Config:
     # --- networks ---
     hidden_layers: int = _f(4, "hidden layers of both MLPs", lo=1, hi=32)
     hidden_size: int = _f(128, "units per hidden layer (ELU)", lo=1, hi=8192)
+    critic_norm: bool = _f(False, "layer norm before each hidden ELU of SAC's critics (for "
+                           "many updates per env step: Ball et al. 2023)")
     # --- bookkeeping ---
     checkpoint_every: int = _f(50, "iterations between checkpoints", lo=1, hi=10**7)
     keep_checkpoints: int = _f(3, "how many recent checkpoints to keep", lo=1, hi=1000)
@@ -191,6 +202,9 @@ class Config:
             raise ConfigError(f"alive_bonus: {self.alive_bonus} rewards episodes that have not "
                               "ended, but none ends; allowed with end_on_flip or terminate "
                               "(or alive_bonus=0)")
+        if self.restart_on_end and not (self.end_on_flip or self.terminate):
+            raise ConfigError("restart_on_end: no training episode ends to restart; allowed "
+                              "with end_on_flip or terminate (or restart_on_end=false)")
         if self.end_on_flip and not info.suite:
             raise ConfigError(f"end_on_flip: {self.env} is not a body that can fall over; "
                               "allowed: a suite env with a free root joint or pitch hinge")
@@ -201,6 +215,19 @@ class Config:
             tables = [n for n, i in envs.REGISTRY.items() if i.action_table is not None]
             raise ConfigError(f"agent: soft_q needs an env with an action table "
                               f"({', '.join(tables)}), not {self.env}; use sac or auto")
+        soft_q = self.agent == "soft_q" or (self.agent == "auto"
+                                            and info.action_table is not None)
+        if self.action_cost and soft_q:
+            raise ConfigError(f"action_cost: {self.action_cost} is a cost of continuous "
+                              f"actions; {self.env}'s learner picks from an action table; "
+                              "allowed with agent sac (or action_cost=0)")
+        if self.critic_norm and soft_q:
+            raise ConfigError(f"critic_norm: the soft-Q learner of {self.env} has no "
+                              "critics; allowed with agent sac (or critic_norm=false)")
+        if self.n_step > self.episode_length:
+            raise ConfigError(f"n_step: {self.n_step} is longer than an episode "
+                              f"(episode_length {self.episode_length}); allowed: 1 to "
+                              f"{self.episode_length}")
         if self.buffer_size < self.num_envs * self.episode_length:
             raise ConfigError(
                 f"buffer_size: {self.buffer_size} is smaller than one iteration of data "

@@ -21,15 +21,18 @@ def elu(x: jax.Array) -> jax.Array:
 
 
 class MLP(nn.Module):
-    """ELU hidden layers (``elu``, looked up when traced), linear output."""
+    """ELU hidden layers (``elu``, looked up when traced), linear output; with ``norm``
+    a layer norm before each ELU."""
 
     hidden: Sequence[int]
     out: int
+    norm: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for h in self.hidden:
-            x = elu(nn.Dense(h)(x))
+            x = nn.Dense(h)(x)
+            x = elu(nn.LayerNorm()(x) if self.norm else x)
         return nn.Dense(self.out)(x)
 
 

@@ -25,6 +25,7 @@ import socket
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
@@ -85,12 +86,14 @@ def check_devices(devices: int | None, config, members: int | None = None) -> Me
 
 def split(mesh: Mesh | None, axis: int = 0):
     """``constrain(x)``: inside jitted code, ask for ``x`` split along ``axis`` over the
-    mesh (a pytree: every leaf); the identity without a mesh."""
+    mesh (a pytree: every leaf but a scalar, such as a ``Batch``'s default ``steps``);
+    the identity without a mesh."""
     if mesh is None:
         return lambda x: x
     spec = P(*([None] * axis + [AXIS]))
     sharding = NamedSharding(mesh, spec)
-    return lambda x: jax.tree.map(lambda v: jax.lax.with_sharding_constraint(v, sharding), x)
+    return lambda x: jax.tree.map(lambda v: v if jnp.ndim(v) == 0 else
+                                  jax.lax.with_sharding_constraint(v, sharding), x)
 
 
 def state_shardings(state, mesh: Mesh, members: bool = False):

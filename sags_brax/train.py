@@ -20,9 +20,11 @@ The skill prior, the reward and the encoder's objective are the method's
 (``sags_brax.methods``: SAGS's eq. 15 and J_L by default; DIAYN, METRA); "encoder" names
 whichever representation the method learns. Where training episodes can end (a suite
 body's fall, ``config.end_on_flip``, or Brax's termination), an ended episode stays
-frozen (reward 0 after), the buffer keeps where it ended (``Episodes.ended``) so that the
-learner takes no value past the end, and ``config.alive_bonus`` adds a survival reward
-to each step before the end (``learned_reward``).
+frozen, or with ``config.restart_on_end`` starts afresh on the step after its end; the
+buffer keeps where each ended (``Episodes.ended``), so that the learner takes no value
+past an end and no step from an ended state (``alive``: its reward is 0, and the encoder
+sees it as a step that does not move). ``config.alive_bonus`` adds a survival reward
+and ``config.action_cost`` a control cost to each step before an end (``learned_reward``).
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ class Draws(NamedTuple):
     c: jax.Array
     start: Any        # the envs' first states (a batch of ``env.reset``)
     noise: jax.Array  # [T, E, ...] the actions' noise (``learner.noise``), one a step
+    restart: Any = None  # the envs' fresh starts after an end (``config.restart_on_end``)
 
 
 class Episodes(NamedTuple):
@@ -83,7 +86,7 @@ class Episodes(NamedTuple):
     a: jax.Array       # [E, n] attention
     c: jax.Array       # [E, n] conditions
     action: jax.Array  # [E, T, ...] as stored
-    ended: jax.Array   # [E, T + 1] 1 where the episode has ended by that state (``done``)
+    ended: jax.Array   # [E, T + 1] 1 where the episode has ended at that state (``done``)
     entropy: jax.Array  # the acting policy's mean entropy
     bad: jax.Array     # [E] episodes whose physics blew up (``drop_bad`` replaces them)
 
@@ -100,9 +103,12 @@ class Collected(NamedTuple):
 def relabel_way(cfg: Config) -> str:
     """How ``config.relabel`` gives every sampled transition the current encoder's reward:
     one encoder pass over the whole buffer ((T + 1) states per episode) or on each sampled
-    batch (2 states per transition), whichever is fewer states ("off" without it)."""
+    batch (2 states per transition), whichever is fewer states ("off" without it); always
+    the buffer's with ``n_step`` > 1."""
     if not cfg.relabel:
         return "off"
+    if cfg.n_step > 1:  # an n-step return sums the stored rewards of n steps
+        return "buffer"
     buffer_states = cfg.buffer_episodes * (cfg.episode_length + 1)
     return "buffer" if buffer_states <= 2 * cfg.q_updates * cfg.batch_size else "batch"
 
@@ -167,22 +173,31 @@ def draw(tr: Trainer, key: jax.Array) -> Draws:
     a, c = tr.method.sample(k_skill, E)
     start = jax.vmap(tr.env.reset)(jax.random.split(k_reset, E))
     noise = jax.vmap(lambda k: tr.learner.noise(k, E))(jax.random.split(k_act, T))
-    return Draws(key=key, k_q=k_q, k_enc=k_enc, a=a, c=c, start=start, noise=noise)
+    restart = None
+    if tr.cfg.restart_on_end:  # one fresh start per env, for each of its ends
+        restart = jax.vmap(tr.env.reset)(jax.random.split(jax.random.fold_in(k_reset, 1), E))
+    return Draws(key=key, k_q=k_q, k_enc=k_enc, a=a, c=c, start=start, noise=noise,
+                 restart=restart)
 
 
 def rollout(tr: Trainer, policy, d: Draws, alpha) -> Episodes:
-    """The episodes of skills ``d.a * d.c`` from ``d.start`` at temperature ``alpha``."""
+    """The episodes of skills ``d.a * d.c`` from ``d.start`` at temperature ``alpha``.
+    An episode that has ended stays frozen (the env's step), or with ``d.restart`` goes
+    on from its fresh start on the next step, the same skill (``restart_on_end``)."""
     env, spec, learner, by_row = tr.env, tr.env.spec, tr.learner, tr.by_row
     w = d.a * d.c
 
     ends = tr.cfg.end_on_flip or tr.cfg.terminate  # else ``done`` means nothing here
     ended = (lambda s: (s.done > 0).astype(jnp.float32)) if ends else (
         lambda s: jnp.zeros(s.obs.shape[:1], jnp.float32))
+    restart = None if d.restart is None else by_row(d.restart)
 
     def body(state, noise):
         act, stored, ent = learner.act(policy, state.obs, w, None, alpha, alpha=alpha,
                                        noise=by_row(noise))
         nxt = by_row(jax.vmap(env.step)(state, act))
+        if restart is not None:
+            nxt = restarted(nxt, restart, state.done > 0)
         return nxt, (state.obs, jax.vmap(spec.features)(state), stored, ended(state), ent)
 
     last, (obs, feat, actions, end, entropy) = jax.lax.scan(body, by_row(d.start), d.noise)
@@ -196,6 +211,15 @@ def rollout(tr: Trainer, policy, d: Draws, alpha) -> Episodes:
                     ended=end, entropy=entropy.mean(), bad=bad)
 
 
+def restarted(nxt, restart, end: jax.Array):
+    """``nxt`` with each env whose last state had ended (``end``, ``[E]``) at its fresh
+    start ``restart`` instead; a physics blow-up stays flagged (``info["bad"]``)."""
+    def pick(fresh, old):
+        return jnp.where(end.reshape(end.shape + (1,) * (old.ndim - 1)), fresh, old)
+    out = jax.tree.map(pick, restart, nxt)
+    return out.replace(info={**out.info, "bad": nxt.info["bad"]})
+
+
 def drop_bad(ep: Episodes) -> Episodes:
     """Replace each episode flagged ``ep.bad`` by the first good one of the batch (a
     static-shaped drop: the buffer sees a duplicate instead of NaN)."""
@@ -207,30 +231,34 @@ def drop_bad(ep: Episodes) -> Episodes:
                                                              "action", "ended")})
 
 
-def rewards(tr: Trainer, enc_params, feat, a, c, scale):
+def rewards(tr: Trainer, enc_params, feat, a, c, scale, live=None):
     """The method's reward (SAGS: eq. 15) along episodes: features ``[..., T + 1, F]``,
     a/c ``[..., n]`` -> rewards ``[..., T]`` and the latents ``[..., T + 1, n]`` they
-    came from."""
+    came from; 0 on the steps from an ended state where ``live`` (``alive``) is given."""
     lat = tr.method.represent(enc_params, feat)
     r = tr.method.reward(lat[..., :-1, :], lat[..., 1:, :], a[..., None, :],
                          c[..., None, :], scale)
-    return r, lat
+    return (r if live is None else r * live), lat
 
 
-def learned_reward(tr: Trainer, r, obs, next_obs):
-    """What the policy learns from: the method's reward ``r`` plus ``config.alive_bonus``
-    on every step of an episode still going (``live_steps``)."""
-    if not tr.cfg.alive_bonus:
-        return r
-    return r + tr.cfg.alive_bonus * live_steps(obs, next_obs)
+def alive(ended) -> jax.Array:
+    """``[..., T]``: 1 for each step from a state whose episode is still going, 0 for
+    one from a state where it has ended (``ended`` ``[..., T + 1]``): a frozen step, or
+    with ``restart_on_end`` the step into the fresh start."""
+    return 1.0 - ended[..., :-1]
 
 
-def live_steps(obs, next_obs) -> jax.Array:
-    """Whether each step is of an episode still going: an ended episode (``end_on_flip``,
-    ``terminate``: suite bodies only) stays frozen in its last state, so its steps leave
-    the observation the same to the bit, which a simulated body's live step never does
-    (its joints' velocities change)."""
-    return jnp.any(obs != next_obs, axis=-1).astype(jnp.float32)
+def learned_reward(tr: Trainer, r, live, action):
+    """What the policy learns from: the method's reward ``r``, plus ``config.alive_bonus``
+    and minus ``config.action_cost * |action|^2`` on every step of an episode still going
+    (``live``: ``alive``; ``action`` ``[..., T, A]``, continuous), as Brax's locomotion
+    rewards have a survival reward and a control cost."""
+    cfg = tr.cfg
+    if cfg.alive_bonus:
+        r = r + cfg.alive_bonus * live
+    if cfg.action_cost:
+        r = r - cfg.action_cost * jnp.sum(jnp.square(action), axis=-1) * live
+    return r
 
 
 def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
@@ -243,16 +271,16 @@ def collect(tr: Trainer, ts: TrainState, d: Draws, hp: dict) -> Collected:
         new = ts.buffer.slots(E)
         buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action, jnp.zeros((E, T)),
                                   ep.ended)
+        live = alive(buffer.ended)
         r_all, lat_all = rewards(tr, ts.enc_params, buffer.feat, buffer.a, buffer.c,
-                                 hp["reward_scale"])
-        buffer = buffer.replace(reward=learned_reward(tr, r_all, buffer.obs[:, :-1],
-                                                      buffer.obs[:, 1:]))
+                                 hp["reward_scale"], live)
+        buffer = buffer.replace(reward=learned_reward(tr, r_all, live, buffer.action))
         r, lat = r_all[new], lat_all[new]
     else:
-        r, lat = rewards(tr, ts.enc_params, ep.feat, ep.a, ep.c, hp["reward_scale"])
+        live = alive(ep.ended)
+        r, lat = rewards(tr, ts.enc_params, ep.feat, ep.a, ep.c, hp["reward_scale"], live)
         buffer = ts.buffer.insert(ep.obs, ep.feat, ep.a, ep.c, ep.action,
-                                  learned_reward(tr, r, ep.obs[:, :-1], ep.obs[:, 1:]),
-                                  ep.ended)
+                                  learned_reward(tr, r, live, ep.action), ep.ended)
     return Collected(agent=agent, buffer=buffer, episodes=ep, reward=r, latent=lat)
 
 
@@ -262,12 +290,12 @@ def update_policy(tr: Trainer, agent, buffer: EpisodeBuffer, enc_params, k_q, hp
 
     def one(carry, xs):
         idx, k = xs
-        batch = tr.by_row(buffer.gather(*idx))
+        batch = tr.by_row(buffer.gather(*idx, n=cfg.n_step, discount=cfg.discount))
         if tr.relabel == "batch":  # the buffer pass's rewards, for the sampled ones only
             r = method.reward(method.represent(enc_params, batch.feat),
                               method.represent(enc_params, batch.next_feat), batch.a, batch.c,
-                              hp["reward_scale"])
-            batch = batch._replace(reward=learned_reward(tr, r, batch.obs, batch.next_obs))
+                              hp["reward_scale"]) * batch.alive
+            batch = batch._replace(reward=learned_reward(tr, r, batch.alive, batch.action))
         return tr.learner.update(carry, batch, k, hp)
 
     idx = buffer.sample_indices(k_q, (cfg.q_updates, cfg.batch_size))
@@ -276,13 +304,23 @@ def update_policy(tr: Trainer, agent, buffer: EpisodeBuffer, enc_params, k_q, hp
     return agent, _means(upd, cfg.q_updates)
 
 
+def encoder_steps(ep: Episodes):
+    """The new episodes' steps as the encoder learns from them, ``[E * T, ...]`` each:
+    features before and after, the skill's ``a`` and ``c``. A step from an ended state
+    does not move (frozen; with ``restart_on_end`` the jump to the fresh start is not a
+    step the skill took)."""
+    E, T = ep.action.shape[:2]
+    f = ep.feat[:, :-1]
+    f1 = jnp.where(alive(ep.ended)[..., None] > 0, ep.feat[:, 1:], f)
+    return (f.reshape(E * T, -1), f1.reshape(E * T, -1), jnp.repeat(ep.a, T, axis=0),
+            jnp.repeat(ep.c, T, axis=0))
+
+
 def update_encoder(tr: Trainer, enc_params, enc_opt, ep: Episodes, k_enc, hp: dict):
     """Encoder updates: epochs over the new transitions only -> (params, opt, metrics)."""
     cfg, method = tr.cfg, tr.method
     E, T, B = cfg.num_envs, cfg.episode_length, cfg.encoder_batch_size
-    f = ep.feat[:, :-1].reshape(E * T, -1)
-    f1 = ep.feat[:, 1:].reshape(E * T, -1)
-    aa, cc = jnp.repeat(ep.a, T, axis=0), jnp.repeat(ep.c, T, axis=0)
+    f, f1, aa, cc = encoder_steps(ep)
     per_epoch = (E * T) // B
     perms = jax.vmap(lambda k: jax.random.permutation(k, E * T)[: per_epoch * B])(
         jax.random.split(k_enc, cfg.encoder_epochs))
@@ -311,7 +349,7 @@ def _means(per_update: dict, count: int) -> dict:
 
 def collect_metrics(tr: Trainer, col: Collected) -> dict:
     ep, lat = col.episodes, col.latent
-    dl = lat[:, 1:] - lat[:, :-1]
+    dl = (lat[:, 1:] - lat[:, :-1]) * alive(ep.ended)[..., None]  # not a restart's jump
     m = {
         "reward": col.reward.mean(),
         "reward_abs": jnp.abs(col.reward).mean(),
@@ -323,7 +361,7 @@ def collect_metrics(tr: Trainer, col: Collected) -> dict:
         "all_bad": jnp.all(ep.bad).astype(jnp.float32),
     }
     if tr.cfg.end_on_flip or tr.cfg.terminate:  # the fraction of steps after an end
-        m["ended"] = 1.0 - live_steps(ep.obs[:, :-1], ep.obs[:, 1:]).mean()
+        m["ended"] = 1.0 - alive(ep.ended).mean()
     score = tr.method.score(ep.a, ep.c, lat[:, 0], lat[:, -1])  # eq. 13
     if score is not None:  # (absent for METRA)
         m["log_q"] = score.mean()
@@ -338,7 +376,7 @@ def finish(ts: TrainState, d: Draws, col: Collected, agent, enc_params, enc_opt)
                       + jnp.sum(col.episodes.bad).astype(jnp.int32))
 
 
-__all__ = ["Collected", "Draws", "Episodes", "TrainState", "Trainer", "collect",
-           "collect_metrics", "draw", "finish", "learned_reward", "live_steps", "make_train",
-           "make_trainer", "relabel_way", "rollout", "step", "update_encoder",
+__all__ = ["Collected", "Draws", "Episodes", "TrainState", "Trainer", "alive", "collect",
+           "collect_metrics", "draw", "encoder_steps", "finish", "learned_reward", "make_train",
+           "make_trainer", "relabel_way", "restarted", "rollout", "step", "update_encoder",
            "update_policy"]

@@ -109,3 +109,28 @@ def test_sample_indices_stay_inside_the_filled_part():
     buf = buf.insert(*episodes([3, 4, 5, 6]))         # now full and wrapped
     e, _ = buf.sample_indices(jax.random.PRNGKey(2), (4000,))
     assert set(np.asarray(e).tolist()) == set(range(CAP))
+
+
+def test_n_step_transitions_stop_at_an_end_and_at_the_cut():
+    """``gather(e, t, n)`` by hand: episodes of 6 steps, rewards 1..6, gamma 0.5, n 3.
+    Frozen after a fall at state 4 (``ended`` 0 0 0 0 1 1 1) and restarted after a fall at
+    state 2 (0 0 1 0 0 0 0): the return stops at the end, no further; the last steps are
+    cut at the episode's last state."""
+    S = 6
+    buf = EpisodeBuffer.create(2, S, 1, 1, N)
+    obs = jnp.broadcast_to(jnp.arange(S + 1.0)[None, :, None], (2, S + 1, 1))
+    ended = jnp.array([[0, 0, 0, 0, 1, 1, 1], [0, 0, 1, 0, 0, 0, 0]], jnp.float32)
+    buf = buf.insert(obs, obs, jnp.ones((2, N)), jnp.ones((2, N)),
+                     jnp.zeros((2, S), jnp.int32),
+                     jnp.broadcast_to(jnp.arange(1.0, S + 1), (2, S)), ended)
+    e = jnp.array([0, 0, 0, 0, 1, 1, 1])
+    t = jnp.array([0, 2, 4, 5, 0, 1, 3])
+    b = buf.gather(e, t, n=3, discount=0.5)
+    np.testing.assert_allclose(b.reward, [1 + 1 + 0.75, 3 + 2, 5, 6, 1 + 1, 2, 4 + 2.5 + 1.5])
+    np.testing.assert_array_equal(b.steps, [3, 2, 1, 1, 2, 1, 3])
+    np.testing.assert_array_equal(b.next_obs[:, 0], [3, 4, 5, 6, 2, 2, 6])
+    np.testing.assert_array_equal(b.done, [0, 1, 1, 1, 1, 1, 0])
+    np.testing.assert_array_equal(b.alive, [1, 1, 0, 0, 1, 1, 1])
+    one = buf.gather(e, t)  # n = 1: one step, as before
+    np.testing.assert_array_equal(one.next_obs[:, 0], np.asarray(t) + 1)
+    assert one.steps == 1.0

@@ -28,12 +28,14 @@ def test_tanh_log_prob_by_hand():
 M, C = 0.3, 10.0  # the bandit's best action and curvature: r(a) = -C (a - M)^2
 
 
-def _bandit(alpha_mode="fixed", target_entropy=None, updates=3000):
+def _bandit(alpha_mode="fixed", target_entropy=None, updates=3000, critic_norm=False):
     """A one-step continuous bandit (discount 0): r(a) = -C (a - M)^2. Its soft-optimal
     policy is pi(a) ∝ exp(r(a) / alpha), a Gaussian of mean M and variance alpha / (2 C)
     (well inside (-1, 1), so tanh squashing barely matters); Q(a) = r(a)."""
     cfg = Config(skills=1, discount=0.0, alpha=0.1, lr=3e-3, hidden_layers=2, hidden_size=64,
-                 alpha_mode=alpha_mode, target_entropy=target_entropy, tau=0.05)
+                 agent="sac",
+                 alpha_mode=alpha_mode, target_entropy=target_entropy, tau=0.05,
+                 critic_norm=critic_norm)
     env = SimpleNamespace(observation_size=1, action_size=1)
     learner = SACLearner(cfg, env)
     state = learner.init(jax.random.PRNGKey(0), cfg.hyper())
@@ -71,6 +73,24 @@ def test_sac_learns_the_soft_optimal_bandit_policy():
     assert float(jnp.abs(ent0).max()) == 0.0
 
 
+def test_layer_normed_critics_learn_the_bandit_too():
+    """``critic_norm``: each critic has a LayerNorm per hidden layer (none without it) and
+    still fits Q(a) = r(a); the discrete learner, which has no critics, refuses it."""
+    learner, state, _ = _bandit(critic_norm=True)
+    q0 = state.critic["params"]["q0"]
+    assert sorted(k for k in q0 if k.startswith("LayerNorm")) == ["LayerNorm_0",
+                                                                   "LayerNorm_1"]
+    obs, w = jnp.ones((1, 1)), jnp.ones((1, 1))
+    for x in (0.1, 0.3, 0.5):
+        q = learner._q(state.critic, state.obs_stats, obs, w, jnp.array([[x]]))
+        np.testing.assert_allclose(np.asarray(q[0]), -C * (x - M) ** 2, atol=0.05)
+    plain, _, _ = _bandit(updates=1)
+    assert not any(k.startswith("LayerNorm") for k in plain.critic_net.init(
+        jax.random.PRNGKey(0), jnp.ones((1, 3)))["params"]["q0"])
+    with pytest.raises(Exception, match="critic_norm: the soft-Q learner of amoeba"):
+        Config(env="amoeba", critic_norm=True)
+
+
 def test_tuned_temperature_reaches_the_target_entropy():
     # entropy of the optimal Gaussian is 0.5 log(2 pi e alpha / (2C)): the tuned alpha
     # must move until the policy's entropy is the target (-1.5 nats: alpha about 0.058).
@@ -98,25 +118,28 @@ def test_noise_drawn_ahead_gives_the_keys_actions(assert_noise_drawn_ahead_acts_
     assert not np.allclose(np.asarray(other[0]), np.asarray(ahead[0]))
 
 
-def _constant_batch(B, done, alive, reward=1.0):
+def _constant_batch(B, done, alive, reward=1.0, steps=1.0):
     ones = jnp.ones((B, 1))
     return Batch(obs=ones, next_obs=ones, feat=ones, next_feat=ones, a=ones, c=ones,
                  action=jnp.zeros((B, 1)), reward=jnp.full((B,), reward),
-                 done=jnp.full((B,), done), alive=jnp.full((B,), alive))
+                 done=jnp.full((B,), done), alive=jnp.full((B,), alive),
+                 steps=jnp.full((B,), steps))
 
 
 def test_an_ended_next_state_is_terminal_and_a_cut_one_bootstraps():
-    """``y = r + gamma (1 - done) (Q' - alpha log pi')``: reward 1 for ever at discount
-    0.5 is worth 2; with every next state ended it is worth the reward alone, 1."""
+    """``y = r + gamma^steps (1 - done) (Q' - alpha log pi')``: reward 1 for ever at
+    discount 0.5 is worth 2; with every next state ended it is worth the reward alone, 1;
+    a return of 1 every 2 steps (``steps`` 2, n-step) is worth 1 / (1 - 0.25) = 4/3."""
     cfg = Config(skills=1, discount=0.5, alpha=1e-6, lr=3e-3, hidden_layers=1,
                  hidden_size=32, tau=0.1, terminate=True)
     learner = SACLearner(cfg, SimpleNamespace(observation_size=1, action_size=1))
-    for done, want in ((1.0, 1.0), (0.0, 2.0)):
+    for done, steps, want in ((1.0, 1.0, 1.0), (0.0, 1.0, 2.0), (0.0, 2.0, 4 / 3)):
         state = learner.init(jax.random.PRNGKey(0), cfg.hyper())
         state, m = jax.jit(lambda s, b: jax.lax.scan(
             lambda st, k: learner.update(st, b, k, cfg.hyper()), s,
-            jax.random.split(jax.random.PRNGKey(1), 1500)))(state, _constant_batch(64, done, 1.0))
-        assert float(m["q_mean"][-1]) == pytest.approx(want, abs=0.05), done
+            jax.random.split(jax.random.PRNGKey(1), 1500)))(
+                state, _constant_batch(64, done, 1.0, steps=steps))
+        assert float(m["q_mean"][-1]) == pytest.approx(want, abs=0.05), (done, steps)
 
 
 def test_the_temperature_and_policy_learn_only_where_the_episode_goes_on():

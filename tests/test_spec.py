@@ -39,7 +39,10 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
         assert Config.for_env(name) == Config(env=name)
     ant = info("ant").train_defaults
     assert (ant["hidden_size"], ant["q_updates"], ant["end_on_flip"]) == (128, 2048, True)
+    assert (ant["restart_on_end"], ant["n_step"], ant["alive_bonus"], ant["action_cost"]) == (
+        True, 3, 0.1, 0.05)
     assert "end_on_flip" not in info("humanoid").train_defaults  # per env: where measured
+    assert "restart_on_end" not in info("halfcheetah").train_defaults
     cfg = Config.for_env("ant", num_envs=8)  # a change wins over the env's default
     assert (cfg.num_envs, cfg.skills, cfg.q_updates, cfg.obs_norm) == (8, 2, 2048, True)
     assert (Config().skills, Config().q_updates) == (8, 100)  # Config's own are untouched

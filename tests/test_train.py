@@ -51,6 +51,31 @@ def test_target_network_really_refreshes(tiny_config):
     assert tree_equal(a.target, s0.agent.q) and not tree_equal(a.q, s0.agent.q)
 
 
+def test_the_learner_takes_n_step_returns_from_the_buffer(tiny_config):
+    """``n_step``: the trainer's policy updates are the learner's on the buffer's n-step
+    transitions (``gather(e, t, n)``), which differ from one-step ones."""
+    from sags_brax.train import relabel_way, update_policy
+
+    cfg = tiny_config(n_step=3, q_updates=4, discount=0.9)
+    assert relabel_way(cfg) == "buffer"  # n-step sums the stored rewards
+    _, s1, _, _ = one_step(cfg)
+    tr, key = make_trainer(cfg), jax.random.PRNGKey(5)
+    got, _ = jax.jit(lambda a: update_policy(tr, a, s1.buffer, s1.enc_params, key,
+                                             cfg.hyper()))(s1.agent)
+    idx = s1.buffer.sample_indices(key, (cfg.q_updates, cfg.batch_size))
+    keys = jax.random.split(jax.random.fold_in(key, 1), cfg.q_updates)
+
+    def updates(n):
+        body = lambda agent, xs: (tr.learner.update(
+            agent, s1.buffer.gather(*xs[0], n=n, discount=0.9), xs[1], cfg.hyper())[0], ())
+        return jax.jit(lambda a: jax.lax.scan(body, a, (idx, keys))[0])(s1.agent)
+
+    assert tree_equal(got.q, updates(3).q)
+    assert not tree_equal(got.q, updates(1).q)
+    with pytest.raises(Exception, match="n_step: 60 is longer than an episode"):
+        tiny_config(n_step=60)
+
+
 @pytest.mark.parametrize("relabel", [True, False])
 def test_rewards_use_encoder_before_its_update_and_relabel(relabel, tiny_config):
     from sags_brax.encoder import encode

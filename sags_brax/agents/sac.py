@@ -9,7 +9,11 @@ SAGS policy for continuous action spaces (Brax's suite).
   ``y = r + gamma * (1 - done) * (min_k Q_k_target(s', a') - alpha * log pi(a' | s'))``,
   ``a' ~ pi(s')``; ``done`` is 1 where ``s'`` has ended (a suite body's fall with
   ``end_on_flip``, or Brax's termination: ``Batch.done``) and 0 for an episode cut by
-  its length, which bootstraps.
+  its length, which bootstraps. With ``config.n_step`` the transition spans ``m`` env
+  steps (``Batch.steps``: n, fewer at an end or a cut), ``r`` is their discounted sum
+  (``EpisodeBuffer.gather``) and ``gamma`` is ``gamma^m``; the entropy bonus is taken at
+  ``s'`` only, as in the usual n-step SAC.
+- Critics: MLPs, with ``config.critic_norm`` a layer norm before each hidden ELU.
 - Actor loss: ``alpha * log pi(a | s) - min_k Q_k(s, a)``, ``a ~ pi(s)`` reparameterised.
 - Temperature: fixed at ``config.alpha`` (the paper's), or with ``config.alpha_mode =
   "tuned"`` learned to a target entropy (``config.target_entropy``, default
@@ -48,10 +52,12 @@ class Critics(nn.Module):
     """Twin Q-functions ``Q_k(obs, w, a)``, stacked: output ``[..., 2]``."""
 
     hidden: tuple[int, ...]
+    norm: bool = False  # layer norm in each (config.critic_norm)
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        qs = [MLP(hidden=self.hidden, out=1, name=f"q{k}")(x)[..., 0] for k in range(2)]
+        qs = [MLP(hidden=self.hidden, out=1, norm=self.norm, name=f"q{k}")(x)[..., 0]
+              for k in range(2)]
         return jnp.stack(qs, axis=-1)
 
 
@@ -97,7 +103,7 @@ class SACLearner:
         self.action_shape = (self.act_size,)
         hidden = (config.hidden_size,) * config.hidden_layers
         self.actor_net = MLP(hidden=hidden, out=2 * self.act_size)
-        self.critic_net = Critics(hidden=hidden)
+        self.critic_net = Critics(hidden=hidden, norm=config.critic_norm)
         self.tx = optax.adam(1.0)  # actor, critics and temperature: scaled by hp["lr"]
         self.tuned = config.alpha_mode == "tuned"
         self.ends = bool(config.end_on_flip or config.terminate)  # episodes can end
@@ -186,8 +192,9 @@ class SACLearner:
         a_next, logp_next = self._sample(state.actor, stats, batch.next_obs, w, k_next)
         q_next = jnp.min(self._q(state.target, stats, batch.next_obs, w, a_next), axis=-1)
         # an ended s' (batch.done) is terminal: no value and no entropy after it
-        y = jax.lax.stop_gradient(batch.reward + cfg.discount * (1.0 - batch.done)
-                                  * (q_next - alpha * logp_next))
+        # (with config.n_step, batch.steps env steps on: the n-step return's bootstrap)
+        y = jax.lax.stop_gradient(batch.reward + cfg.discount ** batch.steps
+                                  * (1.0 - batch.done) * (q_next - alpha * logp_next))
         # the policy and temperature learn where the episode goes on (batch.alive)
         mean = _mean if self.ends else (lambda x, _: jnp.mean(x))
 

@@ -130,7 +130,7 @@ class SoftQLearner:
             q_next = self.net.apply(state.target, q_input(batch.next_obs, w))
             # an ended s' (batch.done) is terminal: no soft value after it
             return td_loss(q_sa, batch.reward, q_next, alpha,
-                           cfg.discount * (1.0 - batch.done)), q_sa.mean()
+                           cfg.discount ** batch.steps * (1.0 - batch.done)), q_sa.mean()
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q)
         q, opt = rate_update(self.tx, hp["lr"], grads, state.opt, state.q)

@@ -55,16 +55,23 @@ class Facts(NamedTuple):
     train: Mapping[str, Any] = MappingProxyType({})  # its own over TRAIN_DEFAULTS
 
 
-# Where measured better (docs/suite.md, "Learning per CPU second"): training episodes end
-# at a fall, so that a flipped body is not pushed along for the rest of the episode.
+# Where measured better (docs/suite.md, "Learning per CPU second"): a training episode
+# ends at a fall, so that a flipped body is not pushed along.
 ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
+# The Ant's also starts afresh on the step after its fall, so that the steps after a fall
+# are not frozen ones (70 to 80% of the batch); 3-step returns; a survival reward of 0.1
+# and a control cost of 0.05 |a|^2 per step before a fall (Brax's own Ant reward has
+# both). 30 minutes: the oracle's coverage 90 -> 299 cells, SAGS's 45 to 79 -> 103
+# (random 58). On HalfCheetah, which seldom falls, the same covered less at 30 minutes.
+ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
+                                     alive_bonus=0.1, action_cost=0.05))
 
 
 # The default backend is the fastest measured on a 2-core CPU (benchmarks/bench_suite_env.py,
 # benchmarks/README.md, 64 envs): ant mjx (12.8k steps/s, spring 12.0k: within noise),
 # halfcheetah spring (6.4k against mjx's 3.1k), humanoid mjx (7.5k, spring 5.7k).
 FACTS = {
-    "ant": Facts(train=ENDS_ON_FLIP),
+    "ant": Facts(train=ANT_TRAINING),
     "humanoid": Facts(protocol=SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0))),
     "halfcheetah": Facts(backend="spring", one_d=True, train=ENDS_ON_FLIP,
                          protocol=SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0))),
