@@ -258,7 +258,10 @@ class Config:
         ``lambda_L / sqrt(n)``. ``lambda_L = sqrt(8 / n)`` keeps their ratio at its value
         for 8 skills and lambda_L = 1, where the defaults were tuned. With lambda_L = 1
         at 2 skills the latent kept growing and coverage and goal steps fell short
-        (docs/amoeba.md, "Two skills and lambda_L")."""
+        (docs/amoeba.md, "Two skills and lambda_L"). Both are above ``||A||_2 / 2``, where
+        J_L's maximum is an encoder that does not move, and only the game's dynamics hold
+        the latent apart; on HalfCheetah they did not (its default is 0.25: docs/suite.md,
+        "Why SAGS's reward fades")."""
         if self.lambda_l is not None:
             return float(self.lambda_l)
         return math.sqrt(8.0 / self.skills)

@@ -41,7 +41,10 @@ def step_stats(w: np.ndarray, latents: np.ndarray, upright: np.ndarray,
     - ``progress``: the latent step along the skill, ``x = sum(A * C * dl)``, its mean;
       ``saturated``: the fraction of those steps with ``|x| > 2``, where a step forward
       earns nearly ``log 2`` however long it is and a step back costs about ``|x|``;
-    - ``latent_step``: the mean ``|dl|`` per latent dimension.
+    - ``latent_step``: the mean ``|dl|`` per latent dimension;
+    - ``fall_reward`` / ``fall_progress``: eq. 15's reward and ``x`` on the step into the
+      fall (from state ``f - 1`` to ``f``), their means over the rollouts that fall
+      (``None`` if none does): what a fall pays against a step before it.
     """
     a, c = (w != 0).astype(np.float64), np.sign(w)
     dl = np.diff(latents, axis=1)                                   # [B, T, n]
@@ -52,12 +55,15 @@ def step_stats(w: np.ndarray, latents: np.ndarray, upright: np.ndarray,
     live = np.arange(T)[None] < (fall[:, None] - 1)                 # both ends upright
     n = max(int(live.sum()), 1)
     mean = lambda v: float(np.sum(np.where(live, v, 0.0)) / n)
+    fell = np.flatnonzero(fall <= T)
+    at_fall = lambda v: float(np.mean(v[fell, fall[fell] - 1])) if fell.size else None
     return dict(fell=float(np.mean(fall <= T)), fall_step=float(np.median(fall)),
                 steps=int(live.sum()), reward=mean(r), gain=mean(np.maximum(r, 0.0)),
                 loss=mean(np.minimum(r, 0.0)), progress=mean(x),
                 saturated=mean(np.abs(x) > LINEAR),
                 latent_step=float(np.sum(np.where(live[..., None], np.abs(dl), 0.0))
-                                  / (n * dl.shape[-1])))
+                                  / (n * dl.shape[-1])),
+                fall_reward=at_fall(r), fall_progress=at_fall(x))
 
 
 def main(argv=None) -> int:

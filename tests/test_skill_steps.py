@@ -33,6 +33,9 @@ def test_step_stats_count_the_steps_before_the_fall():
     assert math.isclose(s["progress"], (1 + 3 - 1 + 0 + 0.5 + 0.5) / 6)
     assert math.isclose(s["saturated"], 1 / 6)  # the step of +3 only
     assert math.isclose(s["latent_step"], (1 + 3 + 1 + 0 + 9 + 0.5 + 0 + 0.5) / 12)
+    # the step into the fall: rollout 1's third, from state 2 to 3, -6 along -e_1
+    assert math.isclose(s["fall_progress"], -6.0)
+    assert math.isclose(s["fall_reward"], ls(-6), rel_tol=1e-6)
 
 
 def test_step_stats_floor_bounds_a_step_back():
@@ -40,6 +43,7 @@ def test_step_stats_floor_bounds_a_step_back():
     lat = np.array([[[0.0], [-50.0]]])
     s = skill_steps.step_stats(w, lat, np.ones((1, 2), bool), floor=1e-3)
     assert math.isclose(s["reward"], math.log(1e-3) + math.log(2.0), rel_tol=1e-5)
+    assert s["fall_reward"] is None and s["fall_progress"] is None  # it never falls
 
 
 @pytest.mark.slow  # a tiny SAC training and the script's own compile: about a minute

@@ -83,3 +83,21 @@ def test_encoder_gradient_only_through_next_latent():
     numeric_next_only = (encoder_loss((1 + h) * l_t1, l_t, a, c, lam)
                          - encoder_loss((1 - h) * l_t1, l_t, a, c, lam)) / (2 * h)
     np.testing.assert_allclose(jax.grad(f)(1.0), numeric_next_only, rtol=1e-3)
+
+
+def test_encoder_loss_is_least_at_no_step_above_half_the_attention_norm():
+    """J_L's bound (docs/suite.md, "Why SAGS's reward fades"): for one transition, any
+    latent step scores below no step when lambda_L > ||A||_2 / 2; below the bound a step
+    along the skill scores above it."""
+    a = jnp.array([[0.8, 0.2]])
+    c = jnp.array([[1.0, -1.0]])
+    bound = float(jnp.linalg.norm(a)) / 2                        # 0.412
+    best = a * c / jnp.linalg.norm(a)                            # the steepest direction
+    dirs = jnp.concatenate([best, jnp.array([[1.0, 0.0], [0.6, -0.8], [-1.0, 0.0]])])
+    lengths = jnp.array([1e-3, 0.1, 0.5, 1.0, 3.0, 10.0])
+    dl = (lengths[:, None, None] * dirs[None]).reshape(-1, 2)
+    zero = jnp.zeros((1, 2))
+    for lam, least_at_zero in ((bound * 1.02, True), (bound * 0.8, False)):
+        at_zero = encoder_loss(zero, zero, a, c, lam)
+        loss = jax.vmap(lambda d, lam=lam: encoder_loss(d[None], zero, a, c, lam))(dl)
+        assert bool(jnp.all(loss > at_zero)) is least_at_zero, lam

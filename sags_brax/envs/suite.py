@@ -65,6 +65,12 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # (random 58). On HalfCheetah, which seldom falls, the same covered less at 30 minutes.
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
                                      alive_bonus=0.1, action_cost=0.05))
+# HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
+# attention: above that bound J_L's maximum is an encoder that does not move, and at the
+# default sqrt(8 / n) = 2 its latent shrank 70-fold and the skills stood still (30
+# minutes: 9 to 18 cells -> 31 and 42 on two seeds, random 12). On the Ant it bought
+# nothing (59 cells against 103). The other methods ignore lambda_L.
+HALFCHEETAH_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, lambda_l=0.25))
 
 
 # The default backend is the fastest measured on a 2-core CPU (benchmarks/bench_suite_env.py,
@@ -73,7 +79,7 @@ ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3
 FACTS = {
     "ant": Facts(train=ANT_TRAINING),
     "humanoid": Facts(protocol=SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0))),
-    "halfcheetah": Facts(backend="spring", one_d=True, train=ENDS_ON_FLIP,
+    "halfcheetah": Facts(backend="spring", one_d=True, train=HALFCHEETAH_TRAINING,
                          protocol=SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0))),
     "hopper": Facts(one_d=True),
     "walker2d": Facts(one_d=True),
