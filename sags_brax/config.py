@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from sags_brax import envs
+from sags_brax import agents, envs
 from sags_brax.errors import InputError
 from sags_brax.methods import METHOD_DEFAULTS, REGISTRY
 
@@ -198,11 +198,11 @@ class Config:
                 info.check_feature(self.encoder_features)
             except InputError as e:
                 raise ConfigError(f"encoder_features: {e}") from None
-        if self.alive_bonus and not (self.end_on_flip or self.terminate):
+        if self.alive_bonus and not self.episodes_end:
             raise ConfigError(f"alive_bonus: {self.alive_bonus} rewards episodes that have not "
                               "ended, but none ends; allowed with end_on_flip or terminate "
                               "(or alive_bonus=0)")
-        if self.restart_on_end and not (self.end_on_flip or self.terminate):
+        if self.restart_on_end and not self.episodes_end:
             raise ConfigError("restart_on_end: no training episode ends to restart; allowed "
                               "with end_on_flip or terminate (or restart_on_end=false)")
         if self.end_on_flip and not info.suite:
@@ -215,8 +215,7 @@ class Config:
             tables = [n for n, i in envs.REGISTRY.items() if i.action_table is not None]
             raise ConfigError(f"agent: soft_q needs an env with an action table "
                               f"({', '.join(tables)}), not {self.env}; use sac or auto")
-        soft_q = self.agent == "soft_q" or (self.agent == "auto"
-                                            and info.action_table is not None)
+        soft_q = agents.resolve(self.agent, info.action_table is not None) == "soft_q"
         if self.action_cost and soft_q:
             raise ConfigError(f"action_cost: {self.action_cost} is a cost of continuous "
                               f"actions; {self.env}'s learner picks from an action table; "
@@ -248,6 +247,12 @@ class Config:
     @property
     def buffer_episodes(self) -> int:
         return self.buffer_size // self.episode_length
+
+    @property
+    def episodes_end(self) -> bool:
+        """Whether a training episode can end before its length: at a fall
+        (``end_on_flip``) or by Brax's rule (``terminate``)."""
+        return bool(self.end_on_flip or self.terminate)
 
     @property
     def lambda_l_value(self) -> float:

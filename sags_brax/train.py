@@ -187,7 +187,7 @@ def rollout(tr: Trainer, policy, d: Draws, alpha) -> Episodes:
     env, spec, learner, by_row = tr.env, tr.env.spec, tr.learner, tr.by_row
     w = d.a * d.c
 
-    ends = tr.cfg.end_on_flip or tr.cfg.terminate  # else ``done`` means nothing here
+    ends = tr.cfg.episodes_end  # else ``done`` means nothing here
     ended = (lambda s: (s.done > 0).astype(jnp.float32)) if ends else (
         lambda s: jnp.zeros(s.obs.shape[:1], jnp.float32))
     restart = None if d.restart is None else by_row(d.restart)
@@ -360,7 +360,7 @@ def collect_metrics(tr: Trainer, col: Collected) -> dict:
         "bad_episodes": jnp.sum(ep.bad).astype(jnp.float32),
         "all_bad": jnp.all(ep.bad).astype(jnp.float32),
     }
-    if tr.cfg.end_on_flip or tr.cfg.terminate:  # the fraction of steps after an end
+    if tr.cfg.episodes_end:  # the fraction of steps after an end
         m["ended"] = 1.0 - alive(ep.ended).mean()
     score = tr.method.score(ep.a, ep.c, lat[:, 0], lat[:, -1])  # eq. 13
     if score is not None:  # (absent for METRA)

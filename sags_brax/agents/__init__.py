@@ -27,11 +27,17 @@ from sags_brax.agents import sac, soft_q
 AGENTS = ("soft_q", "sac")
 
 
+def resolve(agent: str, has_table: bool) -> str:
+    """The learner ``agent`` names; ``auto`` picks by the env's action space: soft_q
+    where it has an action table (``has_table``), else sac."""
+    if agent != "auto":
+        return agent
+    return "soft_q" if has_table else "sac"
+
+
 def agent_name(config, env) -> str:
-    """The learner ``config.agent`` asks for; ``auto`` picks by the env's action space."""
-    if config.agent != "auto":
-        return config.agent
-    return "soft_q" if envs.has_action_table(env) else "sac"
+    """The learner ``config.agent`` asks for on the built ``env``."""
+    return resolve(config.agent, envs.has_action_table(env))
 
 
 def make_learner(config, env):

@@ -106,7 +106,7 @@ class SACLearner:
         self.critic_net = Critics(hidden=hidden, norm=config.critic_norm)
         self.tx = optax.adam(1.0)  # actor, critics and temperature: scaled by hp["lr"]
         self.tuned = config.alpha_mode == "tuned"
-        self.ends = bool(config.end_on_flip or config.terminate)  # episodes can end
+        self.ends = config.episodes_end
         self.target_entropy = (-float(self.act_size) if config.target_entropy is None
                                else float(config.target_entropy))
 
