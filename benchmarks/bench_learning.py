@@ -15,7 +15,10 @@ seed ``--eval-seed`` (its random-policy row from the same eval), and the table g
 for each run, the coverage of the last checkpoint reached by each mark of training time
 (10, 20, 30 minutes; only marks within ``--minutes``), the fraction of its last
 checkpoint's rollout steps with the body upright (``TaskSpec.upright``; the random
-policy's beside it), and the SAGS / oracle reward of its last 10 iterations.
+policy's beside it), and the SAGS / oracle reward of its last 10 iterations. Once a run's
+curve is written, its checkpoints but the last are deleted (each holds the replay buffer:
+about 0.1 to 0.2 GB on a suite env, 2 to 3 GB a 30-minute run); ``--keep-checkpoints``
+keeps them all.
 
 Writes ``OUT/learning.json`` (every run's curve) and ``OUT/learning.md`` (the table);
 prints the table. ``--variant NAME:`` (nothing after the colon) is the env's defaults:
@@ -30,6 +33,8 @@ import os
 import subprocess
 import sys
 import time
+
+from sags_brax.rundir import RunDir
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -91,6 +96,14 @@ def curve(run: str) -> dict:
         return json.load(fh)
 
 
+def prune_checkpoints(run: str) -> int:
+    """Delete ``run``'s checkpoints but the newest; returns how many went."""
+    old = RunDir(run).checkpoints()[:-1]
+    for _, path in old:
+        os.remove(path)
+    return len(old)
+
+
 def last_rewards(run: str, k: int = 10) -> float:
     with open(os.path.join(run, "metrics.jsonl")) as fh:
         rows = [json.loads(line) for line in fh if line.strip()]
@@ -139,6 +152,9 @@ def main(argv=None) -> int:
                    help="the cores the jobs are pinned to, one job each at a time (default "
                    "0 .. parallel - 1; another bench beside this one takes the others)")
     p.add_argument("--out", default="runs/bench-learning")
+    p.add_argument("--keep-checkpoints", action="store_true",
+                   help="keep every checkpoint once the curves are written (default: "
+                   "only each run's last)")
     args = p.parse_args(argv)
     variants = [parse_variant(v) for v in args.variant]
     methods = [m for m in args.methods.split(",") if m]
@@ -162,6 +178,8 @@ def main(argv=None) -> int:
     results = []
     for m in meta:
         c = curve(m["run"])
+        if not args.keep_checkpoints:
+            prune_checkpoints(m["run"])
         results.append({**m, "rows": c["rows"], "random": c["random_policy_coverage"],
                         "random_up": c.get("random_policy_upright"),
                         "reward": last_rewards(m["run"])})

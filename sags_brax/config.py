@@ -265,8 +265,8 @@ class Config:
         at 2 skills the latent kept growing and coverage and goal steps fell short
         (docs/amoeba.md, "Two skills and lambda_L"). Both are above ``||A||_2 / 2``, where
         J_L's maximum is an encoder that does not move, and only the game's dynamics hold
-        the latent apart; on HalfCheetah they did not (its default is 0.25: docs/suite.md,
-        "Why SAGS's reward fades")."""
+        the latent apart; on the suite's bodies they did not (HalfCheetah's default is 0.25,
+        the Ant's 0.5: docs/suite.md, "Why SAGS's reward fades")."""
         if self.lambda_l is not None:
             return float(self.lambda_l)
         return math.sqrt(8.0 / self.skills)

@@ -35,5 +35,10 @@ def test_each_variant_and_method_is_what_was_trained(tmp_path):
         curve = json.load(open(os.path.join(r["run"], "coverage_curve.json")))
         assert r["rows"] == curve["rows"] and r["rows"], r["run"]
         assert r["random"] == curve["random_policy_coverage"] > 0
+        # only the last checkpoint is kept once the curve is written (disk), and it is
+        # the newest one the curve evaluated
+        kept = os.listdir(os.path.join(r["run"], "checkpoints"))
+        assert kept == [f"ckpt_{r['rows'][-1]['iteration']:08d}.msgpack"], kept
+        assert len(r["rows"]) > 1
     table = open(os.path.join(out, "learning.md")).read()
     assert "| base | oracle_direction | 0 |" in table and "| small |" in table

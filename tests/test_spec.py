@@ -45,7 +45,8 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     assert "restart_on_end" not in info("halfcheetah").train_defaults
     assert info("halfcheetah").train_defaults["lambda_l"] == 0.25  # below ||A||_2 / 2
     assert Config.for_env("halfcheetah").lambda_l_value == 0.25
-    assert Config.for_env("ant").lambda_l_value == 2.0  # sqrt(8 / 2 skills)
+    assert Config.for_env("ant").lambda_l_value == 0.5  # the top of ||A||_2 / 2 at 2 skills
+    assert Config.for_env("humanoid").lambda_l_value == 2.0  # sqrt(8 / 2 skills)
     cfg = Config.for_env("ant", num_envs=8)  # a change wins over the env's default
     assert (cfg.num_envs, cfg.skills, cfg.q_updates, cfg.obs_norm) == (8, 2, 2048, True)
     assert (Config().skills, Config().q_updates) == (8, 100)  # Config's own are untouched

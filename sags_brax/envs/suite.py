@@ -63,13 +63,17 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # and a control cost of 0.05 |a|^2 per step before a fall (Brax's own Ant reward has
 # both). 30 minutes: the oracle's coverage 90 -> 299 cells, SAGS's 45 to 79 -> 103
 # (random 58). On HalfCheetah, which seldom falls, the same covered less at 30 minutes.
+# The Ant's SAGS encoder at lambda_L = 0.5, the top of J_L's bound ||A||_2 / 2 for 2 skills
+# (above it J_L's maximum is an encoder that does not move; see HalfCheetah's below): its
+# latent step held at 0.6 to 0.8 where at 2 it shrank ten-fold and at 0.25 it ran away
+# (30 minutes, seeds 1 to 3: 113, 141, 93 cells against 103 on seed 1 at 2 and 59 at 0.25;
+# random 58). The other methods ignore lambda_L.
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
-                                     alive_bonus=0.1, action_cost=0.05))
+                                     alive_bonus=0.1, action_cost=0.05, lambda_l=0.5))
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
 # default sqrt(8 / n) = 2 its latent shrank 70-fold and the skills stood still (30
-# minutes: 9 to 18 cells -> 31 and 42 on two seeds, random 12). On the Ant it bought
-# nothing (59 cells against 103). The other methods ignore lambda_L.
+# minutes: 9 to 18 cells -> 31 and 42 on two seeds, random 12).
 HALFCHEETAH_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, lambda_l=0.25))
 
 
