@@ -66,7 +66,7 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # The Ant's SAGS encoder at lambda_L = 0.5, the top of J_L's bound ||A||_2 / 2 for 2 skills
 # (above it J_L's maximum is an encoder that does not move; see HalfCheetah's below): its
 # latent step held at 0.6 to 0.8 where at 2 it shrank ten-fold and at 0.25 it ran away
-# (30 minutes, seeds 1 to 3: 113, 141, 93 cells against 103 on seed 1 at 2 and 59 at 0.25;
+# (30 minutes, seeds 0 to 3: 108, 113, 141, 93 cells; seed 1 at 2: 103, at 0.25: 59;
 # random 58). The other methods ignore lambda_L.
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
                                      alive_bonus=0.1, action_cost=0.05, lambda_l=0.5))
