@@ -96,14 +96,6 @@ def curve(run: str) -> dict:
         return json.load(fh)
 
 
-def prune_checkpoints(run: str) -> int:
-    """Delete ``run``'s checkpoints but the newest; returns how many went."""
-    old = RunDir(run).checkpoints()[:-1]
-    for _, path in old:
-        os.remove(path)
-    return len(old)
-
-
 def last_rewards(run: str, k: int = 10) -> float:
     with open(os.path.join(run, "metrics.jsonl")) as fh:
         rows = [json.loads(line) for line in fh if line.strip()]
@@ -179,7 +171,7 @@ def main(argv=None) -> int:
     for m in meta:
         c = curve(m["run"])
         if not args.keep_checkpoints:
-            prune_checkpoints(m["run"])
+            RunDir(m["run"]).prune_checkpoints(keep=1)
         results.append({**m, "rows": c["rows"], "random": c["random_policy_coverage"],
                         "random_up": c.get("random_policy_upright"),
                         "reward": last_rewards(m["run"])})

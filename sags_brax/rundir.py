@@ -156,9 +156,13 @@ class RunDir:
         """Write ``state`` as iteration ``iteration``'s checkpoint; keep the last ``keep``."""
         path = self.checkpoint_path(iteration)
         atomic_write(path, checkpoint.to_bytes(state))
+        self.prune_checkpoints(keep)
+        return path
+
+    def prune_checkpoints(self, keep: int) -> None:
+        """Delete the checkpoints but the newest ``keep`` (``keep >= 1``)."""
         for _, old in self.checkpoints()[:-keep]:
             os.remove(old)
-        return path
 
     def restore(self, template, path: str):
         """The state saved at ``path`` in the structure of ``template``."""
