@@ -18,19 +18,24 @@ class Networks(NamedTuple):
 
 
 def make_env(config: Config):
-    """The env of ``config`` with its options (features, starts, backend, termination)."""
+    """The env of ``config`` with its options (features, starts, backend, termination,
+    what its observation holds)."""
     kw = dict(random_start=config.random_start)
     if config.encoder_features is not None:
         kw["features"] = config.encoder_features
     if envs.info(config.env).suite:
-        kw.update(backend=config.backend, terminate=config.terminate)
+        kw.update(backend=config.backend, terminate=config.terminate,
+                  observe_position=config.observe_position)
     return envs.make(config.env, **kw)
 
 
 def training_env(config: Config, env):
-    """The trainer's view of ``env``: itself, or where ``config.end_on_flip`` the same
-    built env with episodes that end on a fall (the eval's stay whole)."""
-    return env.ending_on_flip() if config.end_on_flip else env
+    """The trainer's view of ``env``: itself, or the same built env with episodes that
+    end on a fall (``config.end_on_flip``) or outside Brax's healthy range
+    (``config.end_unhealthy``); the eval's stay whole."""
+    if config.end_on_flip:
+        env = env.ending_on_flip()
+    return env.ending_when_unhealthy() if config.end_unhealthy else env
 
 
 def make_networks(config: Config, env) -> Networks:

@@ -73,9 +73,17 @@ class Config:
                            "(its up axis past 60 degrees from vertical: frozen, reward 0 "
                            "after); suite bodies that can fall (ant, humanoid, halfcheetah, "
                            "...); the eval's rollouts stay whole")
+    observe_position: bool = _f(False, "the agent observes the torso's position too (suite "
+                                "envs, whose observations leave it out): the encoder's "
+                                "features, so SAGS's reward is a function of what it sees")
+    end_unhealthy: bool = _f(False, "end a training episode also where Brax's own rule "
+                             "calls the body unhealthy: its torso's height outside the "
+                             "model's healthy_z_range (ant 0.2 to 1.0: a jump too); the "
+                             "eval's rollouts stay whole")
     alive_bonus: float = _f(0.0, "added to the reward of every training step of an episode "
-                            "that has not ended (end_on_flip, terminate): a survival reward, "
-                            "as Brax's healthy_reward; 0: off", lo=0.0, hi=1e6)
+                            "that has not ended (end_on_flip, end_unhealthy, terminate): a "
+                            "survival reward, as Brax's healthy_reward; 0: off",
+                            lo=0.0, hi=1e6)
     action_cost: float = _f(0.0, "subtracted, times the action's squared norm, from the "
                             "reward of every training step before an episode's end: a "
                             "control cost, as Brax's ctrl_cost_weight (continuous actions "
@@ -200,11 +208,22 @@ class Config:
                 raise ConfigError(f"encoder_features: {e}") from None
         if self.alive_bonus and not self.episodes_end:
             raise ConfigError(f"alive_bonus: {self.alive_bonus} rewards episodes that have not "
-                              "ended, but none ends; allowed with end_on_flip or terminate "
-                              "(or alive_bonus=0)")
+                              "ended, but none ends; allowed with end_on_flip, end_unhealthy "
+                              "or terminate (or alive_bonus=0)")
         if self.restart_on_end and not self.episodes_end:
             raise ConfigError("restart_on_end: no training episode ends to restart; allowed "
-                              "with end_on_flip or terminate (or restart_on_end=false)")
+                              "with end_on_flip, end_unhealthy or terminate "
+                              "(or restart_on_end=false)")
+        if self.end_unhealthy and not info.healthy_range:
+            having = [n for n, i in envs.REGISTRY.items() if i.healthy_range]
+            raise ConfigError(f"end_unhealthy: {self.env} has no healthy range of its "
+                              f"torso's height; allowed: {', '.join(having)} "
+                              "(or end_unhealthy=false)")
+        if self.observe_position and not info.position_option:
+            having = [n for n, i in envs.REGISTRY.items() if i.position_option]
+            raise ConfigError(f"observe_position: {self.env} has no option to observe its "
+                              f"position; allowed: {', '.join(having)} "
+                              "(or observe_position=false)")
         if self.end_on_flip and not info.suite:
             raise ConfigError(f"end_on_flip: {self.env} is not a body that can fall over; "
                               "allowed: a suite env with a free root joint or pitch hinge")
@@ -251,8 +270,9 @@ class Config:
     @property
     def episodes_end(self) -> bool:
         """Whether a training episode can end before its length: at a fall
-        (``end_on_flip``) or by Brax's rule (``terminate``)."""
-        return bool(self.end_on_flip or self.terminate)
+        (``end_on_flip``), outside Brax's healthy height (``end_unhealthy``) or by Brax's
+        rule (``terminate``)."""
+        return bool(self.end_on_flip or self.terminate or self.end_unhealthy)
 
     @property
     def lambda_l_value(self) -> float:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import sags_brax
+from sags_brax.config import ConfigError
 from sags_brax.errors import InputError
 
 
@@ -64,6 +65,24 @@ def test_reset_at_moves_the_torso_and_keeps_the_observation():
     s1 = jax.jit(env.reset_at)(jax.random.PRNGKey(0), jnp.array([3.0, -2.0]))
     np.testing.assert_allclose(np.asarray(env.spec.position(s1)), [3.0, -2.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.obs), np.asarray(s0.obs), atol=1e-6)
+
+
+def test_observe_position_puts_the_torso_position_first_in_the_observation():
+    env = sags_brax.make("halfcheetah", observe_position=True, random_start=False)
+    assert env.observation_size == sags_brax.make("halfcheetah").observation_size + 1
+    s = jax.jit(env.reset_at)(jax.random.PRNGKey(0), jnp.array([3.0]))
+    assert float(s.obs[0]) == 3.0
+    np.testing.assert_allclose(np.asarray(s.obs), np.asarray(env._env._get_obs(
+        s.pipeline_state)), atol=1e-6)  # as Brax observes the moved body
+    s = jax.jit(env.step)(s, jnp.ones(env.action_size))
+    np.testing.assert_allclose(np.asarray(s.obs[:1]), np.asarray(env.spec.position(s)))
+    with pytest.raises(InputError, match="exclude_current_positions_from_observation: set"):
+        sags_brax.make("ant", exclude_current_positions_from_observation=False)
+    with pytest.raises(InputError, match="observe_position: pusher has no option to observe"
+                                         " its position; allowed: ant, halfcheetah"):
+        sags_brax.make("pusher", observe_position=True)
+    with pytest.raises(ConfigError, match="observe_position: amoeba has no option"):
+        sags_brax.Config(env="amoeba", observe_position=True)
 
 
 @pytest.mark.parametrize("field,value", [("qvel", float("nan")), ("qpos", 2e6)])
@@ -211,8 +230,9 @@ def test_path_figures_of_an_unbounded_suite_agent(ant_agent, tmp_path):
 
 
 def test_the_private_names_read_from_brax_and_jax_are_still_there():
-    """Brax's env registry and JAX's "backends started" flag are read through one function
-    each (no public way exists); if either moves in a new release this fails first."""
+    """Brax's env registry, its models' healthy height range (``end_unhealthy``) and JAX's
+    "backends started" flag are read through one function each (no public way exists);
+    if one moves in a new release this fails first."""
     import jax
     from brax.envs.base import Env
 
@@ -222,5 +242,6 @@ def test_the_private_names_read_from_brax_and_jax_are_still_there():
     classes = brax_classes()
     assert {"ant", "halfcheetah", "humanoid", "reacher"} <= set(classes)
     assert all(issubclass(c, Env) for c in classes.values())
+    assert sags_brax.make("hopper", backend="spring")._env._healthy_z_range[0] == 0.7
     jax.numpy.zeros(1)  # JAX is started in this process now
     assert jax_started() is True

@@ -77,6 +77,33 @@ def test_end_on_flip_freezes_a_fallen_body_in_training_only():
         sags_brax.make("reacher", end_on_flip=True)
 
 
+def test_end_unhealthy_ends_a_training_episode_outside_brax_healthy_height():
+    """``end_unhealthy``: a step that leaves the torso's height outside Brax's
+    ``healthy_z_range`` (the hopper's: above 0.7) ends a training episode, as Brax's own
+    termination would, and the eval's env of the same config keeps it going; an env
+    without such a range is refused."""
+    import jax
+    import jax.numpy as jnp
+
+    from sags_brax.build import make_env, training_env
+    from sags_brax.config import ConfigError
+
+    cfg = sags_brax.Config.for_env("hopper", backend="spring", end_unhealthy=True)
+    assert cfg.episodes_end
+    env = training_env(cfg, make_env(cfg))
+    step, zero = jax.jit(env.step), jnp.zeros(env.action_size)
+    s = env.reset(jax.random.PRNGKey(0))
+    assert float(step(s, zero).done) == 0.0  # at its start height, 1.25
+    ps = s.pipeline_state
+    low = s.replace(pipeline_state=env._env.pipeline_init(ps.q.at[1].set(-0.8), ps.qd))
+    one = step(low, zero)
+    assert float(one.pipeline_state.x.pos[0, 2]) < 0.7 and float(one.done) == 1.0
+    assert float(jax.jit(make_env(cfg).step)(low, zero).done) == 0.0  # the eval's
+    with pytest.raises(ConfigError, match="end_unhealthy: halfcheetah has no healthy range "
+                       "of its torso's height; allowed: ant, hopper, humanoid, walker2d"):
+        sags_brax.Config.for_env("halfcheetah", end_unhealthy=True)
+
+
 def test_the_alive_bonus_and_action_cost_count_the_steps_before_an_end_only():
     """``alive_bonus`` is added to, and ``action_cost`` times the action's squared norm
     taken from, the method's reward of the steps from a state whose episode is still going
@@ -103,7 +130,8 @@ def test_the_alive_bonus_and_action_cost_count_the_steps_before_an_end_only():
                                [[0.4, 0.2, 0.0, 0.0]], rtol=1e-6)
     assert learned_reward(tr(0.0, 0.0), r, live, action) is r
     with pytest.raises(ConfigError, match="alive_bonus: 0.5 rewards episodes that have not "
-                       "ended, but none ends; allowed with end_on_flip or terminate"):
+                       "ended, but none ends; allowed with end_on_flip, end_unhealthy "
+                       "or terminate"):
         sags_brax.Config.for_env("humanoid", alive_bonus=0.5)  # whole episodes by default
     assert sags_brax.Config.for_env("ant", alive_bonus=0.5).alive_bonus == 0.5  # ant ends
     with pytest.raises(ConfigError, match="action_cost: 0.1 is a cost of continuous "

@@ -416,7 +416,7 @@ class EnvInfo:
     """What the package knows of env ``name`` before building it (the registry's entry).
 
     - ``make(**options) -> Env``: builds it (``features=``, ``random_start=`` and, for the
-      suite, ``backend=``, ``terminate=``);
+      suite, ``backend=``, ``terminate=``, ``observe_position=``);
     - ``features``: the encoder features it offers, the first its default;
     - ``backends``: the physics backends it runs on, the first its default;
     - ``train_defaults``: the config fields ``Config.for_env`` sets for it;
@@ -427,6 +427,10 @@ class EnvInfo:
     - ``action_table``: ``[K, action_size]`` actions of the discrete soft-Q agent
       (``None``: continuous agents only);
     - ``suite``: one of Brax's own envs (``sags_brax.envs.suite``);
+    - ``position_option``: its observation can include the torso's position, which it
+      leaves out by default (``make(observe_position=True)``);
+    - ``healthy_range``: Brax's model has a healthy range of the torso's height
+      (``healthy_z_range``: the rule of its early termination);
     - ``presets``: named sets of config fields for other hardware, by name (``gpu``: sized
       for one GPU), applied over ``train_defaults`` by ``Config.for_env(env, preset=)``;
     - ``check_point(feature)``: raises a one-line ``InputError`` unless ``feature`` is a
@@ -444,6 +448,8 @@ class EnvInfo:
     stopping: StoppingRule | None = None
     action_table: np.ndarray | None = None
     suite: bool = False
+    position_option: bool = False
+    healthy_range: bool = False
     check_point: Callable[[str], None] | None = None
     presets: Mapping[str, Mapping[str, Any]] = dataclasses.field(
         default_factory=lambda: MappingProxyType({}))

@@ -73,7 +73,7 @@ ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
 # default sqrt(8 / n) = 2 its latent shrank 70-fold and the skills stood still (30
-# minutes: 9 to 18 cells -> 31 and 42 on two seeds, random 12).
+# minutes: 9 to 18 cells -> 31, 42 and 42 on three seeds, random 12).
 HALFCHEETAH_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, lambda_l=0.25))
 
 
@@ -152,6 +152,17 @@ def brax_names(own=("amoeba", "planar")) -> tuple[str, ...]:
     return tuple(sorted(n for n in brax_classes() if n not in (*own, "fast")))
 
 
+def has_option(name: str, option: str) -> bool:
+    """Whether Brax env ``name``'s constructor takes ``option``."""
+    return option in inspect.signature(brax_classes()[name].__init__).parameters
+
+
+def position_option(name: str) -> bool:
+    """Whether Brax env ``name`` can put the torso's position in its observation (its
+    ``exclude_current_positions_from_observation``; ``observe_position``)."""
+    return has_option(name, "exclude_current_positions_from_observation")
+
+
 def features_of(name: str) -> tuple[str, ...]:
     """The encoder features suite env ``name`` offers, the first its default."""
     return ("x", "x_vel", "obs", "xy") if facts(name).one_d else ("xy", "xy_vel", "obs")
@@ -164,6 +175,8 @@ def info(name: str) -> EnvInfo:
     return EnvInfo(name=name, make=lambda **kw: SuiteEnv(name, **kw), features=features_of(name),
                    backends=(f.backend, *(b for b in BACKENDS if b != f.backend)),
                    train_defaults=MappingProxyType({**TRAIN_DEFAULTS, **f.train}), suite=True,
+                   position_option=position_option(name),
+                   healthy_range=has_option(name, "healthy_z_range"),
                    check_point=lambda f: bodies.parse(name, f),
                    presets=MappingProxyType({"gpu": GPU_PRESET}), protocol=f.protocol)
 
@@ -182,12 +195,15 @@ class SuiteEnv(Env):
       terminate: keep Brax's early termination (off by default).
       end_on_flip: end an episode once the body has fallen over (off by default; only
         for a body that can fall: ``up_cosine``).
+      observe_position: the observation includes the torso's position (Brax's
+        ``exclude_current_positions_from_observation=False``; off by default), which
+        the encoder's features and so the reward depend on.
       **kwargs: passed to the Brax env's constructor.
     """
 
     def __init__(self, name: str, features: str | None = None, backend: str | None = None,
                  random_start: bool = True, terminate: bool = False,
-                 end_on_flip: bool = False, **kwargs):
+                 end_on_flip: bool = False, observe_position: bool = False, **kwargs):
         if name not in brax_classes():
             raise InputError(f"unknown env {name!r}; allowed: {', '.join(brax_names())}")
         backend = backend or facts(name).backend
@@ -201,10 +217,15 @@ class SuiteEnv(Env):
             opts.setdefault("terminate_when_unhealthy", bool(terminate))
         if not random_start and "reset_noise_scale" in params:
             opts["reset_noise_scale"] = 0.0
-        if "exclude_current_positions_from_observation" in params:
-            if not opts.get("exclude_current_positions_from_observation", True):
-                raise InputError("the suite's observations exclude the current position "
-                                 "(the encoder gets it from the physics state)")
+        if "exclude_current_positions_from_observation" in opts:
+            raise InputError("exclude_current_positions_from_observation: set by "
+                             "observe_position=True/False")
+        if observe_position:
+            if not position_option(name):
+                raise InputError(f"observe_position: {name} has no option to observe its "
+                                 "position; allowed: " + ", ".join(
+                                     n for n in brax_names() if position_option(n)))
+            opts["exclude_current_positions_from_observation"] = False
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -217,10 +238,11 @@ class SuiteEnv(Env):
         self.name, self.backend_name = name, backend
         self._obs_size: int | None = None
         self.random_start, self.terminate = bool(random_start), bool(terminate)
+        self.observe_position = bool(observe_position)
         self.feature = features or features_of(name)[0]
         if self.feature == "xy" and facts(name).one_d:
             self.feature = "x"  # the generic default name maps to the 1-D plane
-        self.end_on_flip = False
+        self.end_on_flip = self.end_unhealthy = False
         self.spec = self._spec(self.feature)
         if end_on_flip:
             self.ending_on_flip()  # refuses a body that cannot fall
@@ -284,6 +306,18 @@ class SuiteEnv(Env):
         out.end_on_flip = True
         return out
 
+    def ending_when_unhealthy(self) -> SuiteEnv:
+        """This env, sharing its built model, with episodes that also end where Brax's
+        own rule calls the body unhealthy: its torso's height outside the model's
+        ``healthy_z_range`` (the Ant's 0.2 to 1.0: a jump as well as a sinking torso;
+        the trainer's with ``config.end_unhealthy``)."""
+        if not hasattr(self._env, "_healthy_z_range"):
+            raise InputError(f"end_unhealthy: {self.name} has no healthy range of its "
+                             "torso's height; allowed only for one that has")
+        out = copy.copy(self)
+        out.end_unhealthy = True
+        return out
+
     # -- Brax Env API --
     def reset(self, rng: jax.Array) -> State:
         state = self._observed(self._env.reset(rng))
@@ -292,13 +326,15 @@ class SuiteEnv(Env):
     def reset_at(self, rng: jax.Array, start: jax.Array) -> State:
         """Reset with the first entries of ``q`` at ``start`` (``spec.start_names``: the
         torso's position; an arm's first joint angles). For the torso the observation is
-        unchanged, since it excludes the current position."""
+        unchanged, since it excludes the current position, or with ``observe_position``
+        starts with it (as Brax's observations start with ``q``)."""
         state = self._env.reset(rng)
         ps = state.pipeline_state
         start = jnp.asarray(start, jnp.float32)
         q = ps.q.at[: start.shape[-1]].set(start)
         ps = self._env.pipeline_init(q, ps.qd)
-        state = self._observed(state.replace(pipeline_state=ps))
+        obs = state.obs.at[: start.shape[-1]].set(start) if self.observe_position else state.obs
+        state = self._observed(state.replace(pipeline_state=ps, obs=obs))
         return self._clean(state, state, jnp.zeros((), jnp.float32))
 
     def _observed(self, state: State) -> State:
@@ -320,6 +356,10 @@ class SuiteEnv(Env):
         if self.end_on_flip:
             flipped = self.spec.up_cosine(state.pipeline_state.q) < UPRIGHT_COSINE
             done = jnp.maximum(done, flipped.astype(jnp.float32))
+        if self.end_unhealthy:  # Brax's rule (ant.py, humanoid.py) on the torso's height
+            lo, hi = self._env._healthy_z_range
+            z = state.pipeline_state.x.pos[0, 2]
+            done = jnp.maximum(done, ((z < lo) | (z > hi)).astype(jnp.float32))
         info = {**prev.info, "bad": bad}
         return state.replace(reward=jnp.zeros((), jnp.float32),
                              done=done, info=info)
