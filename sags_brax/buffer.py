@@ -9,8 +9,8 @@ Each episode keeps the policy's observations and the encoder's features (``env.s
 ``features``: for the suite they come from the physics state, not the observation), the
 skill ``(A, C)``, the actions (indices into an action table, or continuous vectors) and
 the SAGS rewards, and where an episode has ended (a suite body's fall or Brax's
-termination: the trainer's ``end_on_flip`` / ``terminate``), so that the learner bootstraps
-no value past an end.
+termination: the trainer's ``end_on_flip`` / ``end_unhealthy`` / ``terminate``), so that
+the learner bootstraps no value past an end.
 """
 
 from __future__ import annotations

@@ -89,8 +89,9 @@ class Config:
                             "control cost, as Brax's ctrl_cost_weight (continuous actions "
                             "only); 0: off", lo=0.0, hi=1e6)
     restart_on_end: bool = _f(False, "where a training episode ends (end_on_flip, "
-                              "terminate), start the env afresh for the iteration's steps "
-                              "left (as Brax's auto-reset) instead of keeping it frozen")
+                              "end_unhealthy, terminate), start the env afresh for the "
+                              "iteration's steps left (as Brax's auto-reset) instead of "
+                              "keeping it frozen")
     method: str = _f("sags", "skill-discovery method: sags (the paper), diayn or metra, or a "
                      "probe of the learner on a fixed reward: oracle_direction, "
                      "oracle_forward (sags_brax.methods); only the skill prior, the intrinsic "
