@@ -163,6 +163,12 @@ def position_option(name: str) -> bool:
     return has_option(name, "exclude_current_positions_from_observation")
 
 
+def healthy_range(name: str) -> bool:
+    """Whether Brax env ``name``'s model has a healthy range of the torso's height (its
+    ``healthy_z_range``; ``end_unhealthy``)."""
+    return has_option(name, "healthy_z_range")
+
+
 def features_of(name: str) -> tuple[str, ...]:
     """The encoder features suite env ``name`` offers, the first its default."""
     return ("x", "x_vel", "obs", "xy") if facts(name).one_d else ("xy", "xy_vel", "obs")
@@ -176,7 +182,7 @@ def info(name: str) -> EnvInfo:
                    backends=(f.backend, *(b for b in BACKENDS if b != f.backend)),
                    train_defaults=MappingProxyType({**TRAIN_DEFAULTS, **f.train}), suite=True,
                    position_option=position_option(name),
-                   healthy_range=has_option(name, "healthy_z_range"),
+                   healthy_range=healthy_range(name),
                    check_point=lambda f: bodies.parse(name, f),
                    presets=MappingProxyType({"gpu": GPU_PRESET}), protocol=f.protocol)
 
@@ -311,9 +317,10 @@ class SuiteEnv(Env):
         own rule calls the body unhealthy: its torso's height outside the model's
         ``healthy_z_range`` (the Ant's 0.2 to 1.0: a jump as well as a sinking torso;
         the trainer's with ``config.end_unhealthy``)."""
-        if not hasattr(self._env, "_healthy_z_range"):
+        if not healthy_range(self.name):
             raise InputError(f"end_unhealthy: {self.name} has no healthy range of its "
-                             "torso's height; allowed only for one that has")
+                             "torso's height; allowed: " + ", ".join(
+                                 n for n in brax_names() if healthy_range(n)))
         out = copy.copy(self)
         out.end_unhealthy = True
         return out
