@@ -41,6 +41,7 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     assert (ant["hidden_size"], ant["q_updates"], ant["end_on_flip"]) == (128, 2048, True)
     assert (ant["restart_on_end"], ant["n_step"], ant["alive_bonus"], ant["action_cost"]) == (
         True, 3, 0.1, 0.05)
+    assert (ant["end_unhealthy"], ant["critic_norm"]) == (True, True)  # the Ant's falls
     assert "end_on_flip" not in info("humanoid").train_defaults  # per env: where measured
     assert "restart_on_end" not in info("halfcheetah").train_defaults
     assert info("halfcheetah").train_defaults["lambda_l"] == 0.25  # below ||A||_2 / 2

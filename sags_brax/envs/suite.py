@@ -68,8 +68,13 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # latent step held at 0.6 to 0.8 where at 2 it shrank ten-fold and at 0.25 it ran away
 # (30 minutes, seeds 0 to 3: 108, 113, 141, 93 cells; seed 1 at 2: 103, at 0.25: 59;
 # random 58). The other methods ignore lambda_L.
+# A training episode also ends at a jump out of Brax's healthy_z_range (half the falls
+# followed one), and the critics are layer-normed (their TD error was half their mean Q):
+# 30 minutes, SAGS, seeds 1 and 2: 113 / 141 cells, 0.74 / 0.51 upright -> 169 / 154,
+# 0.86 / 0.85 (docs/suite.md, "The Ant's falls").
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
-                                     alive_bonus=0.1, action_cost=0.05, lambda_l=0.5))
+                                     alive_bonus=0.1, action_cost=0.05, lambda_l=0.5,
+                                     end_unhealthy=True, critic_norm=True))
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
 # default sqrt(8 / n) = 2 its latent shrank 70-fold and the skills stood still (30
