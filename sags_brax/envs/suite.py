@@ -69,9 +69,10 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # (30 minutes, seeds 0 to 3: 108, 113, 141, 93 cells; seed 1 at 2: 103, at 0.25: 59;
 # random 58). The other methods ignore lambda_L.
 # A training episode also ends at a jump out of Brax's healthy_z_range (half the falls
-# followed one), and the critics are layer-normed (their TD error was half their mean Q):
+# followed one), and the critics are layer-normed (their TD error was over half their mean Q):
 # 30 minutes, SAGS, seeds 1 and 2: 113 / 141 cells, 0.74 / 0.51 upright -> 169 / 154,
-# 0.86 / 0.85 (docs/suite.md, "The Ant's falls").
+# 0.86 / 0.85; seed 0 at 200 iterations: 195, 0.84 (docs/suite.md, "The Ant's falls";
+# random 58, 0.29). The layer norm costs about 13% of an iteration's time.
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
                                      alive_bonus=0.1, action_cost=0.05, lambda_l=0.5,
                                      end_unhealthy=True, critic_norm=True))
@@ -112,11 +113,12 @@ def facts(name: str) -> Facts:
 # iteration (one per 6.25 env steps: on 2 cores an iteration is bound by its updates, and
 # half the width buys four times as many), discount 0.99, the SAGS encoder at its default
 # 3e-6 (the other methods' at theirs), 200 iterations (2.6M env steps: about 30 minutes on
-# one core of 2). Chosen by benchmarks/bench_learning.py on Ant and HalfCheetah
-# (docs/suite.md, "Learning per CPU second"): the defaults before them, 2 x 256 networks,
-# 512 updates and discount 0.95 at 8 skills, covered 42 Ant cells in 10 minutes against
-# this learner's 80. The latent and reward scales stay Config's (10 and 100, tuned on
-# Amoeba): 2.5 and 400 did no better on Ant (docs/suite.md, "Why Ant stands still").
+# one core of 2 on a fast day, 43 for the Ant on a slow one). Chosen by
+# benchmarks/bench_learning.py on Ant and HalfCheetah (docs/suite.md, "Learning per CPU
+# second"): the defaults before them, 2 x 256 networks, 512 updates and discount 0.95 at
+# 8 skills, covered 42 Ant cells in 10 minutes against this learner's 80. The latent and
+# reward scales stay Config's (10 and 100, tuned on Amoeba): 2.5 and 400 did no better on
+# Ant (docs/suite.md, "Why Ant stands still").
 TRAIN_DEFAULTS = MappingProxyType(dict(
     skills=2, num_envs=64, episode_length=200, hidden_layers=2, hidden_size=128, lr=3e-4,
     discount=0.99, batch_size=256, q_updates=2048, buffer_size=1_000_000, alpha=0.1,
