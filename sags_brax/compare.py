@@ -59,7 +59,8 @@ def configs(env: str, methods=METHODS, **changes):
                          f"{', '.join(METHODS)}, given once")
     if "method" in changes:
         raise InputError("the method is what compare varies; do not set it")
-    changes.setdefault("stop_every", 0)  # the same budget: no method stops when done
+    changes.setdefault("stop_every", 0)  # the same budget: no method stops when done,
+    changes.setdefault("max_minutes", None)  # nor when its time is spent
     cfgs = {m: Config.for_env(env, method=m, **changes) for m in methods}
     budgets = {env_steps(c) for c in cfgs.values()}
     assert len(budgets) == 1, budgets  # only method-dependent fields may differ

@@ -108,6 +108,11 @@ class Config:
                                 "unset: the schedule measured for the env and skill count "
                                 f"({_measured('iterations', DEFAULT_ITERATIONS)}; "
                                 "sags_brax.envs.EnvInfo.schedule)", lo=1, hi=10**7, kind=int)
+    max_minutes: float | None = _f(None, "a wall-time budget: stop once training has taken "
+                                   "this many minutes in all (a resume goes on with what "
+                                   "is left), iterations being the ceiling; unset: none "
+                                   "(30 for the Brax suite's envs: sags_brax.envs.suite)",
+                                   lo=0.0, hi=1e7, open_lo=True, kind=float)
     stop_every: int | None = _f(None, "every this many iterations (from the env's first "
                                 f"check on: {_first_checks()}) evaluate on validation goals "
                                 "and stop once the env's rule holds (its quality bar with a "

@@ -149,16 +149,23 @@ class Validation:
 
 
 class Deadline:
-    """Stops every going member once the run has trained ``seconds`` (counted from this
-    process's start of the loop; the iteration in progress finishes), with a checkpoint
-    there: a fixed wall-time budget (``train(..., max_seconds=)``). A resumed run goes on
-    from that checkpoint."""
+    """Stops every going member, with a checkpoint there, at the last iteration that ends
+    within ``seconds`` of training (counted from this process's start of the loop): where
+    one more iteration, at the mean pace of those after the first, would overrun. A
+    wall-time budget (``max_seconds``, or what is left of ``config.max_minutes``); a
+    resumed run goes on from that checkpoint."""
 
     def __init__(self, seconds: float):
         self.seconds = float(seconds)
+        self.seen = 0
+        self.first = 0.0  # the wall time at the end of the first iteration
 
     def __call__(self, step: Iteration) -> dict[int, Decision]:
-        if step.wall < self.seconds:
+        self.seen += 1
+        if self.seen == 1:
+            self.first = step.wall
+        pace = (step.wall - self.first) / (self.seen - 1) if self.seen > 1 else 0.0
+        if step.wall + pace < self.seconds:
             return {}
         return {k: Decision(stop="deadline") for k in step.metrics}
 

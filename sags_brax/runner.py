@@ -41,12 +41,16 @@ def train(config: Config | None, out: str | None = None, *, resume: bool = False
     that far; a run its stopping rule stopped stays stopped); it must be at least the
     iterations already done, and the new count is written to ``out/config.json``.
     Without ``resume``, it overrides ``config.iterations``. ``max_seconds``: stop once
-    training has taken this long (a wall-time budget; ``iterations`` stays the ceiling).
+    this process has trained this long (a wall-time budget in place of the config's
+    ``max_minutes``, which counts the whole run's; ``iterations`` stays the ceiling).
     """
     if max_seconds is not None and not (isinstance(max_seconds, (int, float))
                                         and 0 < max_seconds < float("inf")):
         raise InputError(f"max_seconds must be a positive number of seconds, got "
                          f"{max_seconds!r}")
+    if max_seconds is not None and jax.process_count() > 1:
+        raise InputError("max_seconds: a multi-process run goes to its iterations (its "
+                         "processes would spend the budget at different ones)")
     if resume:
         if out is None:
             raise RunDirError("resume needs a run directory")
@@ -116,7 +120,8 @@ def train_members(configs: list[Config], runs: list[RunDir | None], *, names=Non
         state, start = _resume(programs, state, members[0], runs[0], checks)
     warm = Agent(configs[0], *initial[0], programs.env) if checks and members[0].going \
         else None  # the checks need the eval's kernels
-    hooks = default_hooks(members, start, progress and main, checks, max_seconds, warm)
+    budget = _budget(members[0], start, max_seconds)
+    hooks = default_hooks(members, start, progress and main, checks, budget, warm)
     programs, state = run_loop(programs, state, members, start, hooks)
     if progress and main:
         _print_stops(members)
@@ -170,6 +175,23 @@ def run_loop(programs: RunPrograms, state, members: list[Member], start: int, ho
     return programs, state
 
 
+def _budget(mem: Member, start: int, max_seconds: float | None) -> float | None:
+    """The seconds this process may train: ``max_seconds`` where given, else what is left
+    of the config's ``max_minutes`` (a budget for the whole run: a resumed run has spent
+    ``wall_before``). A resumed run whose budget is spent stays stopped, as the run it
+    continues had (its members' ``stopped_by`` is "deadline"). A multi-process run has
+    none and goes to its iterations, as it does past its stopping rule: the processes'
+    clocks would stop them at different iterations."""
+    if jax.process_count() > 1:
+        return None
+    if max_seconds is not None or mem.config.max_minutes is None:
+        return max_seconds
+    left = 60.0 * mem.config.max_minutes - mem.wall_before
+    if left <= 0 and mem.going and start < mem.config.iterations:
+        mem.stopped_at, mem.stopped_by = start, "deadline"
+    return max(left, 1e-9)
+
+
 def _resume(programs: RunPrograms, state, mem: Member, run: RunDir, checks: bool):
     """A plain run's state at its last checkpoint, and that iteration; its log cut back
     to there. Where that iteration is one of the stopping rule's checks and the rule holds
@@ -208,7 +230,7 @@ def _print_stops(members: list[Member]) -> None:
     late = [m.stopped_at for m in members if m.stopped_by == "deadline"]
     if late:
         print(f"stopped at iteration {late[0]} of {cfg.iterations}: the time budget "
-              "(max_seconds) is spent", file=sys.stderr)
+              "(max_minutes, or max_seconds / --max-minutes) is spent", file=sys.stderr)
     if not stopped:
         return
     where = (f"iteration {stopped[0]}" if len(members) == 1 else

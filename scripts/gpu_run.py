@@ -5,8 +5,8 @@ curve and a film of its skills.
         [--brax-sac] [--tiny]
 
 1. Trains ``Config.for_env(env, preset="gpu")`` (``sags_brax.envs.suite.GPU_PRESET``)
-   until ``--minutes`` of training are spent (``train(..., max_seconds=)``; the iteration
-   in progress finishes), a checkpoint every 5 iterations, then the final eval with its
+   until ``--minutes`` of training are spent (``train(..., max_seconds=)``: the last
+   iteration that ends within them), a checkpoint every 5 iterations, then the final eval with its
    random-policy and untrained rows (``OUT/eval.json``).
 2. ``scripts/coverage_curve.py`` on the run: every checkpoint's coverage with the env's
    protocol and eval seed ``seed + 1000``, the random policy's in the same eval as the

@@ -236,7 +236,8 @@ def test_time_budget_stops_with_a_checkpoint_and_resumes_on(tmp_path, tiny_confi
     agent = sags_brax.train(cfg, out, progress=True, max_seconds=1e-9)
     assert agent.eval["iterations"] == 1 and agent.eval["stopped_by"] == "deadline"
     assert [it for it, _ in RunDir(out).checkpoints()] == [1]
-    assert "the time budget (max_seconds) is spent" in capsys.readouterr().err
+    assert "the time budget (max_minutes, or max_seconds / --max-minutes) is spent" in \
+        capsys.readouterr().err
     resumed = sags_brax.train(None, out, resume=True, progress=False)
     assert resumed.eval["iterations"] == 4 and resumed.eval["stopped_by"] is None
     for bad in (0, -1.0, float("inf"), "5"):
@@ -245,6 +246,52 @@ def test_time_budget_stops_with_a_checkpoint_and_resumes_on(tmp_path, tiny_confi
             sags_brax.train(cfg, None, max_seconds=bad)
     assert main(["train", "--out", str(tmp_path / "m"), "--max-minutes", "0"]) == 2
     assert "--max-minutes must be a positive number, got 0" in capsys.readouterr().err
+
+
+def test_the_deadline_stops_before_an_iteration_that_would_overrun():
+    """At 10 s an iteration after the first (12 s), a 35 s budget ends at the third
+    iteration (32 s: a fourth would end at 42), and a 43 s one at the fourth."""
+    from types import SimpleNamespace
+
+    from sags_brax.hooks import Deadline
+
+    for seconds, last in ((35.0, 3), (43.0, 4)):
+        deadline, stops = Deadline(seconds), []
+        for it, wall in enumerate((12.0, 22.0, 32.0, 42.0, 52.0), start=1):
+            if deadline(SimpleNamespace(wall=wall, metrics={0: {}})):
+                stops.append(it)
+        assert stops[0] == last, (seconds, stops)
+
+
+def test_the_configs_time_budget_counts_the_whole_run(tmp_path, tiny_config, monkeypatch):
+    """``max_minutes`` budgets the run, not the process: a resume trains what is left of
+    it (a run its budget stopped stays stopped), and ``max_seconds`` replaces it. A
+    multi-process run has none (its processes' clocks differ)."""
+    import jax
+
+    from sags_brax.hooks import Member
+    from sags_brax.runner import _budget
+
+    cfg = tiny_config(iterations=4, checkpoint_every=10, max_minutes=1.0)
+    assert _budget(Member(cfg, wall_before=20.0), 3, None) == 40.0
+    assert _budget(Member(cfg, wall_before=20.0), 3, 5.0) == 5.0
+    assert _budget(Member(cfg.replace(max_minutes=None)), 0, None) is None
+    spent = Member(cfg, wall_before=61.0)
+    _budget(spent, 3, None)
+    assert (spent.stopped_at, spent.stopped_by) == (3, "deadline")
+    out = str(tmp_path / "budget")
+    agent = sags_brax.train(cfg.replace(max_minutes=1e-9), out, progress=False)
+    assert agent.eval["iterations"] == 1 and agent.eval["stopped_by"] == "deadline"
+    again = sags_brax.train(None, out, resume=True, progress=False)
+    assert again.eval["iterations"] == 1 and again.eval["stopped_by"] == "deadline"
+    assert len(RunDir(out).metrics()) == 1
+    on = sags_brax.train(None, out, resume=True, progress=False, max_seconds=1e6)
+    assert on.eval["iterations"] == 4 and on.eval["stopped_by"] is None
+    monkeypatch.setattr(jax, "process_count", lambda: 2)
+    assert _budget(Member(cfg, wall_before=61.0), 3, None) is None
+    with pytest.raises(sags_brax.errors.InputError, match="multi-process run goes to its"):
+        sags_brax.train(cfg, str(tmp_path / "mp"), max_seconds=5.0)
+    assert not os.path.exists(tmp_path / "mp")
 
 
 @pytest.mark.parametrize("order", ["as_built", "reversed"])

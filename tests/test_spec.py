@@ -14,6 +14,7 @@ import sags_brax
 from sags_brax import evaluation
 from sags_brax.agent import Agent
 from sags_brax.build import make_networks
+from sags_brax.compare import configs
 from sags_brax.config import Config
 from sags_brax.envs.spec import EvalProtocol, TaskSpec
 from sags_brax.errors import InputError
@@ -42,6 +43,9 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     assert (ant["restart_on_end"], ant["n_step"], ant["alive_bonus"], ant["action_cost"]) == (
         True, 3, 0.1, 0.05)
     assert (ant["end_unhealthy"], ant["critic_norm"]) == (True, True)  # the Ant's falls
+    assert Config.for_env("humanoid").max_minutes == 30.0  # the suite trains in 30 minutes,
+    assert Config().max_minutes is None                    # Amoeba to its iterations,
+    assert {c.max_minutes for c in configs("ant").values()} == {None}  # compare its budget
     assert "end_on_flip" not in info("humanoid").train_defaults  # per env: where measured
     assert "restart_on_end" not in info("halfcheetah").train_defaults
     assert info("halfcheetah").train_defaults["lambda_l"] == 0.25  # below ||A||_2 / 2

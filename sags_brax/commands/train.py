@@ -50,7 +50,8 @@ def add_parser(sub) -> None:
                    "defaults and under --config and --set: gpu (Brax's suite; "
                    "sags_brax.envs.EnvInfo.presets)")
     t.add_argument("--max-minutes", type=float, metavar="M", help="stop training after M "
-                   "minutes (a wall-time budget; the iterations stay the ceiling)")
+                   "minutes of this process (a wall-time budget in place of the config's "
+                   "max_minutes: 30 for Brax's suite; the iterations stay the ceiling)")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config field (repeatable)")
     t.add_argument("--resume", metavar="RUN", help="continue the run in RUN from its last "

@@ -112,17 +112,19 @@ def facts(name: str) -> Facts:
 # rewards were still near 0), 64 episodes of 200 steps and 2,048 gradient steps per
 # iteration (one per 6.25 env steps: on 2 cores an iteration is bound by its updates, and
 # half the width buys four times as many), discount 0.99, the SAGS encoder at its default
-# 3e-6 (the other methods' at theirs), 200 iterations (2.6M env steps: about 30 minutes on
-# one core of 2 on a fast day, 43 for the Ant on a slow one). Chosen by
-# benchmarks/bench_learning.py on Ant and HalfCheetah (docs/suite.md, "Learning per CPU
-# second"): the defaults before them, 2 x 256 networks, 512 updates and discount 0.95 at
-# 8 skills, covered 42 Ant cells in 10 minutes against this learner's 80. The latent and
-# reward scales stay Config's (10 and 100, tuned on Amoeba): 2.5 and 400 did no better on
-# Ant (docs/suite.md, "Why Ant stands still").
+# 3e-6 (the other methods' at theirs), 200 iterations (2.6M env steps) as the ceiling of
+# a 30-minute budget (``max_minutes``: 200 Ant iterations took 21 to 28 minutes on 2
+# cores on a fast day and 39 to 47 on a slow one, the Humanoid's about an hour;
+# docs/suite.md, "Thirty minutes on 2 cores"). Chosen by benchmarks/bench_learning.py on
+# Ant and HalfCheetah (docs/suite.md, "Learning per CPU second"): the defaults before
+# them, 2 x 256 networks, 512 updates and discount 0.95 at 8 skills, covered 42 Ant cells
+# in 10 minutes against this learner's 80. The latent and reward scales stay Config's
+# (10 and 100, tuned on Amoeba): 2.5 and 400 did no better on Ant (docs/suite.md, "Why
+# Ant stands still").
 TRAIN_DEFAULTS = MappingProxyType(dict(
     skills=2, num_envs=64, episode_length=200, hidden_layers=2, hidden_size=128, lr=3e-4,
     discount=0.99, batch_size=256, q_updates=2048, buffer_size=1_000_000, alpha=0.1,
-    alpha_mode="tuned", target_entropy=0.0, obs_norm=True, iterations=200,
+    alpha_mode="tuned", target_entropy=0.0, obs_norm=True, iterations=200, max_minutes=30.0,
     encoder_batch_size=256, random_start=True, checkpoint_every=20, keep_checkpoints=20,
     weight_decay=0.0))
 
@@ -132,9 +134,9 @@ TRAIN_DEFAULTS = MappingProxyType(dict(
 # (8,192 per iteration: one per 6.25 env steps, the CPU default's ratio), batches of 512
 # (1,024 for the encoder), a 2 x 10^6 buffer; a checkpoint every 5 iterations
 # (400 kept) for the coverage curve; 2,000 iterations as the ceiling of a run that a
-# wall-time budget (``--max-minutes``) ends. Sized from the GPU's strengths (wide batches
-# and parallel envs are nearly free, sequential updates are not), not yet run on one:
-# scripts/gpu_run.py.
+# wall-time budget ends (the suite's 30 minutes, or ``--max-minutes``). Sized from the
+# GPU's strengths (wide batches and parallel envs are nearly free, sequential updates are
+# not), not yet run on one: scripts/gpu_run.py.
 GPU_PRESET = MappingProxyType(dict(
     num_envs=256, episode_length=200, batch_size=512, q_updates=8192,
     encoder_batch_size=1024, buffer_size=2_000_000, iterations=2000, checkpoint_every=5,

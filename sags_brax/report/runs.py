@@ -110,7 +110,8 @@ def stopped_by(info: RunInfo) -> str:
         return (f"the {cfg.env} stopping rule at iteration {done} of {cfg.iterations}, on "
                 f"validation goals ({bar}; checked every {cfg.stop_every})")
     if why == "deadline":
-        return f"the time budget (--max-minutes) at iteration {done} of {cfg.iterations}"
+        return (f"the time budget (max_minutes, or --max-minutes) at iteration {done} of "
+                f"{cfg.iterations}")
     return f"its iterations: {done} of {cfg.iterations}"
 
 
