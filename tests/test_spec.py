@@ -41,7 +41,7 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     ant = info("ant").train_defaults
     assert (ant["hidden_size"], ant["q_updates"], ant["end_on_flip"]) == (128, 2048, True)
     assert (ant["restart_on_end"], ant["n_step"], ant["alive_bonus"], ant["action_cost"]) == (
-        True, 3, 0.1, 0.05)
+        True, 3, 0.2, 0.05)
     assert (ant["end_unhealthy"], ant["critic_norm"]) == (True, True)  # the Ant's falls
     assert Config.for_env("humanoid").max_minutes == 30.0  # the suite trains in 30 minutes,
     assert Config().max_minutes is None                    # Amoeba to its iterations,

@@ -73,8 +73,11 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # 30 minutes, SAGS, seeds 1 and 2: 113 / 141 cells, 0.74 / 0.51 upright -> 169 / 154,
 # 0.86 / 0.85; seed 0 at 200 iterations: 195, 0.84 (docs/suite.md, "The Ant's falls";
 # random 58, 0.29). The layer norm costs about 13% of an iteration's time.
+# With those two, a survival reward of 0.2 (not 0.1) keeps the skills up on more seeds at
+# no cost in cells: 30 minutes, SAGS, seed 5: 164 cells, 0.72 upright -> 187, 0.82; seed
+# 8: 176, 0.97 (docs/suite.md, "A survival reward of 0.2"; random 58, 0.25).
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
-                                     alive_bonus=0.1, action_cost=0.05, lambda_l=0.5,
+                                     alive_bonus=0.2, action_cost=0.05, lambda_l=0.5,
                                      end_unhealthy=True, critic_norm=True))
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
