@@ -2,7 +2,8 @@
 
 ``compare(env, out)`` trains every method of ``methods`` on ``env`` with the same config
 but for the method (``Config.for_env(env, method=m, **changes)``: the same env-step budget,
-agent, networks and seeds), each method's seeds as one program (``sags_brax.sweep``), then
+agent, networks and seeds; the fields a method's defaults resolve differ, as does a value
+the env measured for one method, e.g. SAGS's survival reward on the Ant), each method's seeds as one program (``sags_brax.sweep``), then
 evaluates every run with the same protocol (``sags_brax.evaluation``, eval seed
 ``eval_seed``) and writes:
 

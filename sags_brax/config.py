@@ -311,13 +311,14 @@ class Config:
     @staticmethod
     def for_env(env: str, preset: str | None = None, **changes) -> Config:
         """The defaults for ``env`` (its ``EnvInfo.train_defaults``: none for the arena
-        bodies, SAC-sized for the suite), then its ``preset`` (``EnvInfo.presets``, e.g.
-        ``gpu``), then ``changes``."""
+        bodies, SAC-sized for the suite; then its ``method_defaults`` for the method),
+        then its ``preset`` (``EnvInfo.presets``, e.g. ``gpu``), then ``changes``."""
         try:
             info = envs.info(env)
         except InputError as e:
             raise ConfigError(f"env: {e}") from None
         base = dict(info.train_defaults)
+        base.update(info.method_defaults.get(changes.get("method", Config.method), {}))
         if preset is not None:
             if preset not in info.presets:
                 raise ConfigError(f"preset: {env} has no preset {preset!r}; allowed: "
@@ -334,13 +335,20 @@ class Config:
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes``. A change of ``method`` also re-resolves the fields that
-        still hold the old method's defaults (``methods.METHOD_DEFAULTS``, and
-        ``stop_every``)."""
+        still hold the old method's defaults (``methods.METHOD_DEFAULTS``, the env's
+        ``method_defaults`` and ``stop_every``)."""
         d = self.to_dict()
-        if changes.get("method", self.method) != self.method:
+        new_method = changes.get("method", self.method)
+        if new_method != self.method:
             for k, v in METHOD_DEFAULTS.get(self.method, {}).items():
                 if k not in changes and d[k] == v:
                     d[k] = None
+            info = envs.info(self.env)
+            by_method = {k for m in (self.method, new_method)
+                         for k in info.method_defaults.get(m, {})}
+            for k in by_method - set(changes):
+                if d[k] == _env_default(info, self.method, k):
+                    d[k] = _env_default(info, new_method, k)
             stop = resolved_schedule(self.env, self.skills, self.method)["stop_every"]
             if "stop_every" not in changes and d["stop_every"] == stop:
                 d["stop_every"] = None
@@ -349,6 +357,13 @@ class Config:
     @staticmethod
     def help() -> dict[str, str]:
         return {f.name: f.metadata["help"] for f in dataclasses.fields(Config)}
+
+
+def _env_default(info, method: str, key: str) -> Any:
+    """Field ``key``'s default for ``method`` on env ``info`` (``Config.for_env``'s)."""
+    field = next(f for f in dataclasses.fields(Config) if f.name == key)
+    return info.method_defaults.get(method, {}).get(
+        key, info.train_defaults.get(key, field.default))
 
 
 def _check_field(f: dataclasses.Field, value: Any) -> None:

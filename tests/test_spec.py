@@ -41,7 +41,7 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     ant = info("ant").train_defaults
     assert (ant["hidden_size"], ant["q_updates"], ant["end_on_flip"]) == (128, 2048, True)
     assert (ant["restart_on_end"], ant["n_step"], ant["alive_bonus"], ant["action_cost"]) == (
-        True, 3, 0.2, 0.05)
+        True, 3, 0.1, 0.05)
     assert (ant["end_unhealthy"], ant["critic_norm"]) == (True, True)  # the Ant's falls
     assert Config.for_env("humanoid").max_minutes == 30.0  # the suite trains in 30 minutes,
     assert Config().max_minutes is None                    # Amoeba to its iterations,
@@ -55,6 +55,20 @@ def test_training_defaults_are_declared_in_the_registry_and_applied():
     cfg = Config.for_env("ant", num_envs=8)  # a change wins over the env's default
     assert (cfg.num_envs, cfg.skills, cfg.q_updates, cfg.obs_norm) == (8, 2, 2048, True)
     assert (Config().skills, Config().q_updates) == (8, 100)  # Config's own are untouched
+
+
+def test_an_envs_method_defaults_apply_to_that_method_only():
+    """The Ant's survival reward is 0.2 for SAGS, 0.1 (the Ant's) for every other method:
+    through ``for_env``, ``compare``'s configs and a change of method, a value set by hand
+    kept."""
+    assert {m: c.alive_bonus for m, c in configs("ant").items()} == {
+        "sags": 0.2, "diayn": 0.1, "metra": 0.1}
+    assert Config.for_env("ant", method="oracle_direction").alive_bonus == 0.1
+    sags, metra = Config.for_env("ant"), Config.for_env("ant", method="metra")
+    assert sags.replace(method="metra") == metra and metra.replace(method="sags") == sags
+    assert Config.for_env("ant", alive_bonus=0.3).replace(method="metra").alive_bonus == 0.3
+    assert Config.for_env("ant", method="metra", alive_bonus=0.3).alive_bonus == 0.3
+    assert Config.for_env("humanoid").replace(method="metra").alive_bonus == 0.0
 
 
 def test_target_features_set_goal_and_zero_velocity():

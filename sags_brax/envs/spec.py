@@ -420,6 +420,8 @@ class EnvInfo:
     - ``features``: the encoder features it offers, the first its default;
     - ``backends``: the physics backends it runs on, the first its default;
     - ``train_defaults``: the config fields ``Config.for_env`` sets for it;
+    - ``method_defaults``: by method name, the fields ``Config.for_env`` sets over those
+      for that method only (a value measured for one method's reward);
     - ``schedule(skills, method) -> dict``: what unset ``iterations``, ``q_updates`` and
       ``stop_every`` resolve to where they were measured for this env (else ``Config``'s
       fallbacks);
@@ -443,6 +445,8 @@ class EnvInfo:
     features: tuple[str, ...]
     backends: tuple[str, ...]
     train_defaults: Mapping[str, Any] = dataclasses.field(
+        default_factory=lambda: MappingProxyType({}))
+    method_defaults: Mapping[str, Mapping[str, Any]] = dataclasses.field(
         default_factory=lambda: MappingProxyType({}))
     schedule: Callable[[int, str], dict] = _no_schedule
     stopping: StoppingRule | None = None

@@ -53,6 +53,7 @@ class Facts(NamedTuple):
     one_d: bool = False    # motion along x only: the position plane is 1-D
     protocol: EvalProtocol = SUITE_PROTOCOL
     train: Mapping[str, Any] = MappingProxyType({})  # its own over TRAIN_DEFAULTS
+    by_method: Mapping[str, Mapping[str, Any]] = MappingProxyType({})  # over train, by method
 
 
 # Where measured better (docs/suite.md, "Learning per CPU second"): a training episode
@@ -73,12 +74,16 @@ ENDS_ON_FLIP = MappingProxyType(dict(end_on_flip=True))
 # 30 minutes, SAGS, seeds 1 and 2: 113 / 141 cells, 0.74 / 0.51 upright -> 169 / 154,
 # 0.86 / 0.85; seed 0 at 200 iterations: 195, 0.84 (docs/suite.md, "The Ant's falls";
 # random 58, 0.29). The layer norm costs about 13% of an iteration's time.
-# With those two, a survival reward of 0.2 (not 0.1) keeps the skills up on more seeds at
-# no cost in cells: 30 minutes, SAGS, seed 5: 164 cells, 0.72 upright -> 187, 0.82; seed
-# 8: 176, 0.97 (docs/suite.md, "A survival reward of 0.2"; random 58, 0.25).
 ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3,
-                                     alive_bonus=0.2, action_cost=0.05, lambda_l=0.5,
+                                     alive_bonus=0.1, action_cost=0.05, lambda_l=0.5,
                                      end_unhealthy=True, critic_norm=True))
+# With those, SAGS's survival reward at 0.2 keeps its skills up on more seeds at no cost
+# in cells (200 iterations, seeds 5 and 0: 164 / 195 cells, 0.72 / 0.84 upright -> 187 /
+# 185, 0.82 / 0.93; seed 8: 176, 0.97; random 58). METRA's reward is about 0.2 a step here
+# (SAGS's, scaled, 1 to 15): at 0.2 the survival reward is all of it, and METRA stood
+# (51 cells against 278 at 0.1). So 0.2 is SAGS's alone (docs/suite.md, "A survival
+# reward of 0.2").
+ANT_BY_METHOD = MappingProxyType({"sags": MappingProxyType(dict(alive_bonus=0.2))})
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
 # default sqrt(8 / n) = 2 its latent shrank 70-fold and the skills stood still (30
@@ -90,7 +95,7 @@ HALFCHEETAH_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, lambda_l=0.25))
 # benchmarks/README.md, 64 envs): ant mjx (12.8k steps/s, spring 12.0k: within noise),
 # halfcheetah spring (6.4k against mjx's 3.1k), humanoid mjx (7.5k, spring 5.7k).
 FACTS = {
-    "ant": Facts(train=ANT_TRAINING),
+    "ant": Facts(train=ANT_TRAINING, by_method=ANT_BY_METHOD),
     "humanoid": Facts(protocol=SUITE_PROTOCOL.replace(goal_distance=(1.0, 3.0))),
     "halfcheetah": Facts(backend="spring", one_d=True, train=HALFCHEETAH_TRAINING,
                          protocol=SUITE_PROTOCOL.replace(goal_distance=(5.0, 15.0))),
@@ -192,7 +197,8 @@ def info(name: str) -> EnvInfo:
     f = facts(name)
     return EnvInfo(name=name, make=lambda **kw: SuiteEnv(name, **kw), features=features_of(name),
                    backends=(f.backend, *(b for b in BACKENDS if b != f.backend)),
-                   train_defaults=MappingProxyType({**TRAIN_DEFAULTS, **f.train}), suite=True,
+                   train_defaults=MappingProxyType({**TRAIN_DEFAULTS, **f.train}),
+                   method_defaults=f.by_method, suite=True,
                    position_option=position_option(name),
                    healthy_range=healthy_range(name),
                    check_point=lambda f: bodies.parse(name, f),
