@@ -3,9 +3,9 @@
 ``compare(env, out)`` trains every method of ``methods`` on ``env`` with the same config
 but for the method (``Config.for_env(env, method=m, **changes)``: the same env-step budget,
 agent, networks and seeds; the fields a method's defaults resolve differ, as does a value
-the env measured for one method, e.g. SAGS's survival reward on the Ant), each method's seeds as one program (``sags_brax.sweep``), then
-evaluates every run with the same protocol (``sags_brax.evaluation``, eval seed
-``eval_seed``) and writes:
+the env measured for one method, e.g. SAGS's survival reward on the Ant), each method's
+seeds as one program (``sags_brax.sweep``), then evaluates every run with the same
+protocol (``sags_brax.evaluation``, eval seed ``eval_seed``) and writes:
 
     <out>/<env>/<method>/<member>/  normal run directories
     <report dir>/compare.json       every env compared so far, keyed by env (a later
@@ -52,7 +52,8 @@ from sags_brax.sweep import members, sweep
 
 def configs(env: str, methods=METHODS, **changes):
     """``{method: Config}`` for ``env`` that differ only in the method (and the fields its
-    defaults resolve); refuses methods outside ``METHODS`` and budgets that differ."""
+    defaults, and the env's for it, resolve); refuses methods outside ``METHODS`` and
+    budgets that differ."""
     methods = tuple(methods)
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods or len(set(methods)) != len(methods):
