@@ -80,9 +80,9 @@ ANT_TRAINING = MappingProxyType(dict(ENDS_ON_FLIP, restart_on_end=True, n_step=3
 # With those, SAGS's survival reward at 0.2 keeps its skills up on more seeds at no cost
 # in cells (200 iterations, seeds 5 and 0: 164 / 195 cells, 0.72 / 0.84 upright -> 187 /
 # 185, 0.82 / 0.93; seed 8: 176, 0.97; random 58). METRA's reward is about 0.2 a step here
-# (SAGS's, scaled, 1 to 15): at 0.2 the survival reward is all of it, and METRA stood
-# (51 cells against 261 at 0.1). So 0.2 is SAGS's alone (docs/suite.md, "A survival
-# reward of 0.2").
+# (SAGS's, scaled, about 15 by a run's end): at 0.2 the survival reward is all of it, and
+# METRA stood (51 cells against 261 at 0.1). So 0.2 is SAGS's alone (docs/suite.md, "A
+# survival reward of 0.2").
 ANT_BY_METHOD = MappingProxyType({"sags": MappingProxyType(dict(alive_bonus=0.2))})
 # HalfCheetah's SAGS encoder at lambda_L = 0.25, below ||A||_2 / 2 for every 2-skill
 # attention: above that bound J_L's maximum is an encoder that does not move, and at the
