@@ -361,9 +361,8 @@ class Config:
 
 def _env_default(info, method: str, key: str) -> Any:
     """Field ``key``'s default for ``method`` on env ``info`` (``Config.for_env``'s)."""
-    field = next(f for f in dataclasses.fields(Config) if f.name == key)
     return info.method_defaults.get(method, {}).get(
-        key, info.train_defaults.get(key, field.default))
+        key, info.train_defaults.get(key, getattr(Config, key)))
 
 
 def _check_field(f: dataclasses.Field, value: Any) -> None:
